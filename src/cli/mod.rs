@@ -1,0 +1,73 @@
+//! The command line: no subcommand opens the sandbox; `run` simulates headless.
+
+pub mod run;
+
+use crate::sim::{SceneKind, SloshMode};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// An interactive 2D FLIP water sandbox.
+#[derive(Parser, Debug)]
+#[command(name = "flipbox", version, about)]
+pub struct Cli {
+    /// Open the window, run this many frames, save a PNG screenshot to FILE and exit.
+    #[arg(long, value_name = "FILE")]
+    pub screenshot: Option<PathBuf>,
+    /// Scene to open in the sandbox or screenshot.
+    #[arg(long, value_parser = parse_scene, default_value = "tank")]
+    pub scene: SceneKind,
+    /// Frames to render before the screenshot.
+    #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub frames: u32,
+    /// What to do instead of opening the sandbox.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run a scene headless and report (and optionally log) its diagnostics.
+    Run(run::RunArgs),
+}
+
+/// Pressure solver choice on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolverArg {
+    /// Fixed-iteration SOR.
+    Sor,
+    /// MIC(0)-preconditioned conjugate gradient.
+    Pcg,
+}
+
+/// Transfer choice on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TransferArg {
+    /// PIC/FLIP blend by --flip-ratio.
+    Flip,
+    /// Affine PIC.
+    Apic,
+}
+
+/// Slosh mode on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SloshArg {
+    /// Sinusoidal tilt.
+    Smooth,
+    /// Square-wave tilt.
+    Switch,
+}
+
+impl From<SloshArg> for SloshMode {
+    fn from(a: SloshArg) -> Self {
+        match a {
+            SloshArg::Smooth => SloshMode::Smooth,
+            SloshArg::Switch => SloshMode::Switch,
+        }
+    }
+}
+
+/// Parses a scene name for clap.
+pub fn parse_scene(s: &str) -> Result<SceneKind, String> {
+    s.parse()
+}

@@ -1,0 +1,140 @@
+//! The FLIP step inside Bevy: particles as entities, the stages as systems in `FixedUpdate`.
+//!
+//! Physics runs at a fixed rate (default 60 Hz) whatever the frame rate: the thesis this grew
+//! from stepped once per frame and fell apart below 60 FPS. Each fixed step runs
+//!
+//! ```text
+//! FixedUpdate:   FluidSystems::ApplyInput → Prepare → Step → Diagnose
+//! FluidSubstep:  FluidSubstepSystems::Integrate → Separate → Collide → ToGrid
+//!                → Density → Project → ToParticles          (run n times by Step, n from CFL)
+//! ```
+//!
+//! one small system per stage, each calling the matching [`crate::sim::step`] function on the
+//! particle component slices. Input is gathered outside the fixed loop into [`FluidInput`] and
+//! consumed here, so no click or drag is missed or doubled (Bevy issue #6183).
+//!
+//! [`FluidPlugin`] needs nothing beyond `MinimalPlugins`, so the headless tests and the CLI run
+//! exactly the code the sandbox runs.
+
+mod components;
+mod diagnostics;
+mod input;
+mod scene;
+mod settings;
+mod stages;
+
+pub use components::{AffineVelocity, ObstacleBody, Particle, Position, Velocity};
+pub use diagnostics::{FluidDiagnostics, HISTORY_LEN};
+pub use input::{EraseRequest, FluidInput, SpawnRequest};
+pub use scene::{FluidGrid, SimClock, reload_scene};
+pub use settings::{FluidMessages, FluidSettings, SceneSettings, SloshSettings, StepControl};
+pub use stages::{ActiveParams, SubstepPlan, particle_slices};
+
+use bevy::ecs::schedule::ScheduleLabel;
+use bevy::prelude::*;
+
+/// The fixed-step pipeline, in order.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FluidSystems {
+    /// Scene (re)loading, spawning, erasing and obstacle dragging from [`FluidInput`].
+    ApplyInput,
+    /// Settings → solver parameters, gravity tilt, sub-step plan.
+    Prepare,
+    /// Runs [`FluidSubstep`] as many times as the plan says.
+    Step,
+    /// Measures the step into [`FluidDiagnostics`].
+    Diagnose,
+}
+
+/// The stages of one sub-step, in order.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FluidSubstepSystems {
+    /// Advection and gravity.
+    Integrate,
+    /// Particle separation.
+    Separate,
+    /// Walls and obstacles.
+    Collide,
+    /// Particles → grid.
+    ToGrid,
+    /// Particle density.
+    Density,
+    /// Pressure projection.
+    Project,
+    /// Grid → particles.
+    ToParticles,
+}
+
+/// Schedule of one sub-step; [`FluidSystems::Step`] runs it `n` times per fixed step.
+#[derive(ScheduleLabel, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct FluidSubstep;
+
+/// The simulation, headless: resources, the fixed-step chain and the sub-step schedule.
+pub struct FluidPlugin {
+    /// Fixed steps per second. Default: `60`.
+    pub rate_hz: f64,
+}
+
+impl Default for FluidPlugin {
+    fn default() -> Self {
+        Self { rate_hz: 60.0 }
+    }
+}
+
+impl Plugin for FluidPlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(Time::<Fixed>::from_hz(self.rate_hz))
+            .init_resource::<FluidSettings>()
+            .init_resource::<SceneSettings>()
+            .init_resource::<SloshSettings>()
+            .init_resource::<StepControl>()
+            .init_resource::<FluidMessages>()
+            .init_resource::<FluidInput>()
+            .init_resource::<FluidDiagnostics>()
+            .init_resource::<SimClock>()
+            .init_resource::<ActiveParams>()
+            .init_resource::<SubstepPlan>()
+            .init_schedule(FluidSubstep)
+            .configure_sets(
+                FixedUpdate,
+                (
+                    FluidSystems::ApplyInput,
+                    FluidSystems::Prepare,
+                    FluidSystems::Step,
+                    FluidSystems::Diagnose,
+                )
+                    .chain(),
+            )
+            .configure_sets(
+                FixedUpdate,
+                (
+                    FluidSystems::Prepare,
+                    FluidSystems::Step,
+                    FluidSystems::Diagnose,
+                )
+                    .run_if(stepping),
+            )
+            .configure_sets(
+                FluidSubstep,
+                (
+                    FluidSubstepSystems::Integrate,
+                    FluidSubstepSystems::Separate,
+                    FluidSubstepSystems::Collide,
+                    FluidSubstepSystems::ToGrid,
+                    FluidSubstepSystems::Density,
+                    FluidSubstepSystems::Project,
+                    FluidSubstepSystems::ToParticles,
+                )
+                    .chain(),
+            );
+        scene::plugin(app);
+        input::plugin(app);
+        stages::plugin(app);
+        diagnostics::plugin(app);
+    }
+}
+
+/// Whether this fixed step advances the simulation: not paused, or a single step was asked for.
+pub fn stepping(control: Res<StepControl>, grid: Option<Res<FluidGrid>>) -> bool {
+    grid.is_some() && (!control.paused || control.step_requests > 0)
+}

@@ -1,0 +1,258 @@
+//! One small system per stage, each handing the component slices to [`crate::sim::step`].
+
+use super::{
+    AffineVelocity, FluidGrid, FluidMessages, FluidSettings, FluidSubstep, FluidSubstepSystems,
+    FluidSystems, ObstacleBody, Particle, Position, SimClock, SloshSettings, Velocity,
+};
+use crate::sim::{self, FluidParams, StageTimes, cfl, step};
+use bevy::prelude::*;
+use bytemuck::TransparentWrapper;
+use std::time::Instant;
+
+pub(super) fn plugin(app: &mut App) {
+    app.add_systems(
+        FixedUpdate,
+        (prepare_params, plan_substeps)
+            .chain()
+            .in_set(FluidSystems::Prepare),
+    )
+    .add_systems(FixedUpdate, run_substeps.in_set(FluidSystems::Step))
+    .add_systems(
+        FluidSubstep,
+        integrate.in_set(FluidSubstepSystems::Integrate),
+    )
+    .add_systems(FluidSubstep, separate.in_set(FluidSubstepSystems::Separate))
+    .add_systems(FluidSubstep, collide.in_set(FluidSubstepSystems::Collide))
+    .add_systems(FluidSubstep, to_grid.in_set(FluidSubstepSystems::ToGrid))
+    .add_systems(FluidSubstep, density.in_set(FluidSubstepSystems::Density))
+    .add_systems(FluidSubstep, project.in_set(FluidSubstepSystems::Project))
+    .add_systems(
+        FluidSubstep,
+        to_particles.in_set(FluidSubstepSystems::ToParticles),
+    );
+}
+
+/// The clamped solver parameters of this step, gravity tilt included.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct ActiveParams(pub FluidParams);
+
+/// This step's sub-steps, and what they measured so far.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct SubstepPlan {
+    /// Sub-steps this fixed step.
+    pub count: u32,
+    /// Length of each, s.
+    pub dt: f32,
+    /// Stage times, summed over the sub-steps, ms.
+    pub times: StageTimes,
+    /// Pressure iterations, summed.
+    pub iterations: u32,
+    /// The last projection.
+    pub last: sim::ProjectionStats,
+    /// When the fixed step started.
+    pub started: Option<Instant>,
+}
+
+/// The particle query every stage uses.
+pub type ParticleQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static mut Position,
+        &'static mut Velocity,
+        &'static mut AffineVelocity,
+    ),
+    With<Particle>,
+>;
+
+/// Calls `f` with the particles' positions, velocities and affine matrices as plain slices.
+///
+/// All particles share one table, so this is a zero-copy view. Should some particle ever sit in a
+/// second table (a user inserted an extra component on it), the chunks are gathered into one
+/// buffer and written back, which is correct but slower.
+pub fn particle_slices<R>(
+    query: &mut ParticleQuery,
+    f: impl FnOnce(&mut [Vec2], &mut [Vec2], &mut [Mat2]) -> R,
+) -> R {
+    let chunks = query
+        .contiguous_iter_mut()
+        .expect("particle components are table components");
+    let mut chunks: Vec<_> = chunks.collect();
+    if chunks.len() <= 1 {
+        let Some((p, v, a)) = chunks.pop() else {
+            return f(&mut [], &mut [], &mut []);
+        };
+        let (mut p, mut v, mut a) = (p, v, a);
+        return f(
+            Position::peel_slice_mut(p.bypass_change_detection()),
+            Velocity::peel_slice_mut(v.bypass_change_detection()),
+            AffineVelocity::peel_slice_mut(a.bypass_change_detection()),
+        );
+    }
+    let (mut ps, mut vs, mut as_) = (Vec::new(), Vec::new(), Vec::new());
+    for (p, v, a) in &chunks {
+        ps.extend(Position::peel_slice(p));
+        vs.extend(Velocity::peel_slice(v));
+        as_.extend(AffineVelocity::peel_slice(a));
+    }
+    let out = f(&mut ps, &mut vs, &mut as_);
+    let mut k = 0;
+    for (p, v, a) in &mut chunks {
+        let n = p.len();
+        Position::peel_slice_mut(p.bypass_change_detection()).copy_from_slice(&ps[k..k + n]);
+        Velocity::peel_slice_mut(v.bypass_change_detection()).copy_from_slice(&vs[k..k + n]);
+        AffineVelocity::peel_slice_mut(a.bypass_change_detection()).copy_from_slice(&as_[k..k + n]);
+        k += n;
+    }
+    out
+}
+
+/// The obstacles as a plain slice of the core's type.
+fn obstacle_slice<'a>(query: &'a mut Query<&mut ObstacleBody>) -> Vec<Mut<'a, ObstacleBody>> {
+    query.iter_mut().collect()
+}
+
+fn prepare_params(
+    settings: Res<FluidSettings>,
+    slosh: Res<SloshSettings>,
+    clock: Res<SimClock>,
+    mut active: ResMut<ActiveParams>,
+    mut messages: ResMut<FluidMessages>,
+) {
+    let (mut params, mut notes) = settings.to_params();
+    if let Some(s) = slosh.to_slosh(&mut notes) {
+        params.gravity = s.gravity(params.gravity, clock.time);
+    }
+    for n in notes {
+        messages.push(n);
+    }
+    active.0 = params;
+}
+
+fn plan_substeps(
+    mut particles: ParticleQuery,
+    obstacles: Query<&ObstacleBody>,
+    grid: Res<FluidGrid>,
+    active: Res<ActiveParams>,
+    time: Res<Time<Fixed>>,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let dt = time.timestep().as_secs_f32();
+    let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
+    let speed = particle_slices(&mut particles, |_, v, _| {
+        step::max_speed(v, &solids, active.0.gravity, dt)
+    });
+    let p = &active.0;
+    let count = cfl::substeps(speed, dt, grid.0.grid.cell_size, p.max_cfl, p.max_substeps);
+    *plan = SubstepPlan {
+        count,
+        dt: dt / count as f32,
+        started: Some(Instant::now()),
+        ..default()
+    };
+}
+
+fn run_substeps(world: &mut World) {
+    let count = world.resource::<SubstepPlan>().count;
+    for _ in 0..count {
+        world.run_schedule(FluidSubstep);
+    }
+}
+
+fn ms(since: Instant) -> f32 {
+    since.elapsed().as_secs_f32() * 1000.0
+}
+
+fn integrate(
+    mut grid: ResMut<FluidGrid>,
+    mut particles: ParticleQuery,
+    mut obstacles: Query<&mut ObstacleBody>,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let t = Instant::now();
+    let mut solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
+    let dt = plan.dt;
+    particle_slices(&mut particles, |p, v, _| {
+        step::integrate(&mut grid.0, p, v, &mut solids, &active.0, dt)
+    });
+    for (mut body, moved) in obstacle_slice(&mut obstacles).into_iter().zip(solids) {
+        body.0 = moved;
+    }
+    plan.times.integrate += ms(t);
+}
+
+fn separate(
+    mut grid: ResMut<FluidGrid>,
+    mut particles: ParticleQuery,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let t = Instant::now();
+    particle_slices(&mut particles, |p, _, _| {
+        step::separate(&mut grid.0, p, &active.0)
+    });
+    plan.times.separate += ms(t);
+}
+
+fn collide(
+    mut grid: ResMut<FluidGrid>,
+    mut particles: ParticleQuery,
+    obstacles: Query<&ObstacleBody>,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let t = Instant::now();
+    let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
+    let dt = plan.dt;
+    particle_slices(&mut particles, |p, v, _| {
+        step::collide(&mut grid.0, p, v, &solids, &active.0, dt)
+    });
+    plan.times.collide += ms(t);
+}
+
+fn to_grid(
+    mut grid: ResMut<FluidGrid>,
+    mut particles: ParticleQuery,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let t = Instant::now();
+    particle_slices(&mut particles, |p, v, a| {
+        step::to_grid(&mut grid.0, p, v, a, &active.0)
+    });
+    plan.times.to_grid += ms(t);
+}
+
+fn density(
+    mut grid: ResMut<FluidGrid>,
+    mut particles: ParticleQuery,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let t = Instant::now();
+    particle_slices(&mut particles, |p, _, _| {
+        step::update_density(&mut grid.0, p)
+    });
+    plan.times.density += ms(t);
+}
+
+fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: ResMut<SubstepPlan>) {
+    let t = Instant::now();
+    let stats = step::project(&mut grid.0, &active.0, plan.dt);
+    plan.iterations += stats.iterations;
+    plan.last = stats;
+    plan.times.project += ms(t);
+}
+
+fn to_particles(
+    grid: Res<FluidGrid>,
+    mut particles: ParticleQuery,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let t = Instant::now();
+    particle_slices(&mut particles, |p, v, a| {
+        step::to_particles(&grid.0, p, v, a, &active.0)
+    });
+    plan.times.to_particles += ms(t);
+}

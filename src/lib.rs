@@ -1,0 +1,37 @@
+//! # flipbox
+//!
+//! An interactive 2D FLIP water sandbox on Bevy. The FLIP step in seven lines:
+//!
+//! 1. **integrate**: advect particles with their velocity, then add gravity;
+//! 2. **separate**: push overlapping particles apart (Müller, Ten Minute Physics #18);
+//! 3. **collide**: walls and obstacles; obstacles are solid cells with moving faces;
+//! 4. **particles → grid**: splat velocities onto the staggered MAC grid (Zhu & Bridson 2005);
+//! 5. **density**: particles per cell, for drift compensation;
+//! 6. **project**: pressure solve (SOR, or MIC(0)-PCG from Bridson's *Fluid Simulation for
+//!    Computer Graphics*) makes the grid velocity divergence-free;
+//! 7. **grid → particles**: PIC/FLIP blend, or APIC (Jiang et al. 2015).
+//!
+//! ## Modules
+//! - [`sim`]: the Bevy-free numerical core (glam and rand only), on plain slices.
+//! - [`fluid`]: [`fluid::FluidPlugin`], particles and obstacles as entities, the stages as
+//!   chained systems in `FixedUpdate`; runs under `MinimalPlugins`.
+//! - [`sandbox`]: [`sandbox::SandboxPlugin`], the window: sprites, input, egui panel.
+//! - [`cli`]: the headless `run` subcommand.
+
+pub mod cli;
+pub mod fluid;
+pub mod input;
+pub mod render;
+pub mod sandbox;
+pub mod sim;
+pub mod ui;
+
+/// The names most users need.
+pub mod prelude {
+    pub use crate::fluid::{
+        FluidDiagnostics, FluidInput, FluidPlugin, FluidSettings, FluidSystems, ObstacleBody,
+        Particle, Position, SceneSettings, SloshSettings, StepControl, Velocity,
+    };
+    pub use crate::sandbox::SandboxPlugin;
+    pub use crate::sim::{SceneKind, Simulation};
+}

@@ -1,0 +1,368 @@
+//! Drawing: particles as batched sprites sharing one soft disc texture, obstacles as filled
+//! circles, the tank outline, an optional cell-type/pressure overlay and the gravity arrow.
+//!
+//! Every particle entity gets a [`Sprite`] as a required component (registered here, so the
+//! headless [`FluidPlugin`](crate::fluid::FluidPlugin) never pays for it). All sprites share one
+//! image, so Bevy batches them into a handful of draw calls.
+
+use crate::fluid::{
+    ActiveParams, FluidGrid, FluidSettings, ObstacleBody, Particle, Position, SloshSettings,
+    Velocity,
+};
+use crate::sim::CellType;
+use bevy::asset::{RenderAssetUsages, uuid_handle};
+use bevy::camera::visibility::RenderLayers;
+use bevy::camera::{CameraOutputMode, ScalingMode, Viewport};
+use bevy::prelude::*;
+use bevy::render::render_resource::{BlendState, Extent3d, TextureDimension, TextureFormat};
+use bevy::window::PrimaryWindow;
+use bevy_egui::{EguiGlobalSettings, PrimaryEguiContext};
+
+/// The soft disc every particle sprite uses.
+pub const PARTICLE_IMAGE: Handle<Image> = uuid_handle!("4f0c3c51-2a5b-4b5e-9a47-6a0d7f1e2b11");
+/// Texture size of the disc, px.
+const DISC_SIZE: u32 = 32;
+
+pub(crate) fn plugin(app: &mut App) {
+    app.init_resource::<RenderSettings>()
+        .init_resource::<PanelWidth>()
+        .register_required_components_with::<Particle, Sprite>(|| Sprite {
+            image: PARTICLE_IMAGE,
+            custom_size: Some(Vec2::ONE),
+            ..default()
+        })
+        .add_systems(Startup, (make_disc_image, spawn_camera, spawn_overlay))
+        .add_systems(
+            PostUpdate,
+            (
+                fit_camera,
+                sync_particles,
+                sync_obstacles,
+                update_overlay,
+                draw_tank,
+            )
+                .before(TransformSystems::Propagate),
+        );
+}
+
+/// How particles are coloured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Reflect)]
+pub enum ColorMode {
+    /// By speed (blue → white).
+    #[default]
+    Speed,
+    /// By the density of their cell against rest density.
+    Density,
+    /// By the pressure of their cell.
+    Pressure,
+}
+
+/// Grid overlay.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Reflect)]
+pub enum Overlay {
+    /// Nothing.
+    #[default]
+    Off,
+    /// Fluid / air / solid cells.
+    CellTypes,
+    /// Pressure.
+    Pressure,
+}
+
+/// Drawing options (the panel edits them).
+#[derive(Resource, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Resource)]
+pub struct RenderSettings {
+    /// Particle colouring. Default: speed.
+    pub color_mode: ColorMode,
+    /// Grid overlay. Default: off.
+    pub overlay: Overlay,
+    /// Drawn particle diameter against the physical one; above 1 closes the gaps so water reads
+    /// as a body. Default: `2.2`.
+    pub sprite_scale: f32,
+    /// Speed shown as the brightest colour, m/s. Default: `3.0`.
+    pub max_speed: f32,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            color_mode: ColorMode::Speed,
+            overlay: Overlay::Off,
+            sprite_scale: 2.2,
+            max_speed: 3.0,
+        }
+    }
+}
+
+/// Width of the egui side panel in logical pixels; the tank is drawn beside it.
+#[derive(Resource, Default, Clone, Copy)]
+pub struct PanelWidth(pub f32);
+
+/// Marks the overlay sprite.
+#[derive(Component)]
+struct GridOverlay;
+
+fn make_disc_image(mut images: ResMut<Assets<Image>>) {
+    let mut data = Vec::with_capacity((DISC_SIZE * DISC_SIZE * 4) as usize);
+    let c = (DISC_SIZE as f32 - 1.0) * 0.5;
+    for y in 0..DISC_SIZE {
+        for x in 0..DISC_SIZE {
+            let d = Vec2::new(x as f32 - c, y as f32 - c).length() / (c + 0.5);
+            // Soft edge: opaque core, smooth falloff over the outer 40%.
+            let a = ((1.0 - d) / 0.4).clamp(0.0, 1.0);
+            let a = a * a * (3.0 - 2.0 * a);
+            data.extend_from_slice(&[255, 255, 255, (a * 255.0) as u8]);
+        }
+    }
+    let image = Image::new(
+        Extent3d {
+            width: DISC_SIZE,
+            height: DISC_SIZE,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::RENDER_WORLD,
+    );
+    let _ = images.insert(&PARTICLE_IMAGE, image);
+}
+
+/// Marks the camera that looks at the tank (egui has its own, full-window camera).
+#[derive(Component)]
+pub struct TankCamera;
+
+fn spawn_camera(mut commands: Commands, mut egui: ResMut<EguiGlobalSettings>) {
+    commands.spawn((
+        TankCamera,
+        Camera2d,
+        Projection::Orthographic(OrthographicProjection::default_2d()),
+    ));
+    // egui gets a camera of its own over the whole window, drawn after the tank: the tank
+    // camera's viewport leaves room for the panel, and egui must not be shifted by it.
+    egui.auto_create_primary_context = false;
+    commands.spawn((
+        PrimaryEguiContext,
+        Camera2d,
+        RenderLayers::none(),
+        Camera {
+            order: 1,
+            output_mode: CameraOutputMode::Write {
+                blend_state: Some(BlendState::ALPHA_BLENDING),
+                clear_color: ClearColorConfig::None,
+            },
+            clear_color: ClearColorConfig::Custom(Color::NONE),
+            ..default()
+        },
+    ));
+}
+
+fn spawn_overlay(mut commands: Commands) {
+    commands.spawn((
+        GridOverlay,
+        Sprite::default(),
+        Transform::from_xyz(0.0, 0.0, -1.0),
+        Visibility::Hidden,
+    ));
+}
+
+/// Keeps the whole tank in view beside the panel, at its aspect ratio, on any window size.
+fn fit_camera(
+    grid: Option<Res<FluidGrid>>,
+    window: Query<&Window, With<PrimaryWindow>>,
+    panel: Res<PanelWidth>,
+    mut camera: Query<(&mut Camera, &mut Projection, &mut Transform), With<TankCamera>>,
+) {
+    let (Some(grid), Ok(window)) = (grid, window.single()) else {
+        return;
+    };
+    let Ok((mut camera, mut projection, mut transform)) = camera.single_mut() else {
+        return;
+    };
+    let g = &grid.0.grid;
+    let size = Vec2::new(g.nx as f32, g.ny as f32) * g.cell_size;
+    let scale = window.scale_factor();
+    let panel_px = (panel.0 * scale) as u32;
+    let phys = window.physical_size();
+    if phys.x <= panel_px + 16 || phys.y < 16 {
+        return;
+    }
+    camera.viewport = Some(Viewport {
+        physical_position: UVec2::new(panel_px, 0),
+        physical_size: UVec2::new(phys.x - panel_px, phys.y),
+        ..default()
+    });
+    if let Projection::Orthographic(ortho) = &mut *projection {
+        ortho.scaling_mode = ScalingMode::AutoMin {
+            min_width: size.x * 1.04,
+            min_height: size.y * 1.04,
+        };
+    }
+    transform.translation = (size * 0.5).extend(transform.translation.z);
+}
+
+/// Water blue at rest to foam white at speed.
+pub fn speed_color(t: f32) -> Color {
+    let t = t.clamp(0.0, 1.0);
+    let deep = Vec3::new(0.05, 0.30, 0.80);
+    let light = Vec3::new(0.35, 0.75, 1.0);
+    let foam = Vec3::new(0.95, 0.98, 1.0);
+    let c = if t < 0.5 {
+        deep.lerp(light, t * 2.0)
+    } else {
+        light.lerp(foam, (t - 0.5) * 2.0)
+    };
+    Color::srgb(c.x, c.y, c.z)
+}
+
+fn sync_particles(
+    mut particles: Query<(&Position, &Velocity, &mut Transform, &mut Sprite), With<Particle>>,
+    grid: Option<Res<FluidGrid>>,
+    settings: Res<RenderSettings>,
+) {
+    let Some(grid) = grid else { return };
+    let state = &grid.0;
+    let g = &state.grid;
+    let size = 2.0 * state.particle_radius * settings.sprite_scale;
+    let max_p = g
+        .fluid_cells
+        .iter()
+        .map(|&c| g.pressure[c as usize])
+        .fold(1e-9f32, f32::max);
+    let inv_speed = 1.0 / settings.max_speed.max(1e-3);
+    particles
+        .par_iter_mut()
+        .for_each(|(p, v, mut t, mut sprite)| {
+            t.translation = p.0.extend(0.0);
+            t.scale = Vec3::new(size, size, 1.0);
+            let value = match settings.color_mode {
+                ColorMode::Speed => v.0.length() * inv_speed,
+                ColorMode::Density => {
+                    let (i, j) = g.cell_of(p.0);
+                    (g.density[g.index(i, j)] / g.rest_density - 0.5).clamp(0.0, 1.0)
+                }
+                ColorMode::Pressure => {
+                    let (i, j) = g.cell_of(p.0);
+                    g.pressure[g.index(i, j)] / max_p
+                }
+            };
+            sprite.color = speed_color(value);
+        });
+}
+
+fn sync_obstacles(
+    mut commands: Commands,
+    added: Query<Entity, Added<ObstacleBody>>,
+    mut obstacles: Query<(&ObstacleBody, &mut Transform)>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<ColorMaterial>>,
+) {
+    for e in &added {
+        commands.entity(e).insert((
+            Mesh2d(meshes.add(Circle::new(1.0))),
+            MeshMaterial2d(materials.add(Color::srgb(0.95, 0.45, 0.15))),
+            Transform::default(),
+        ));
+    }
+    for (o, mut t) in &mut obstacles {
+        t.translation = o.0.position.extend(1.0);
+        t.scale = Vec3::new(o.0.radius, o.0.radius, 1.0);
+    }
+}
+
+fn draw_tank(
+    grid: Option<Res<FluidGrid>>,
+    slosh: Res<SloshSettings>,
+    active: Res<ActiveParams>,
+    settings: Res<FluidSettings>,
+    mut gizmos: Gizmos,
+) {
+    let Some(grid) = grid else { return };
+    let g = &grid.0.grid;
+    let (lo, hi) = (g.interior_min(), g.interior_max());
+    gizmos.rect_2d(
+        Isometry2d::from_translation((lo + hi) * 0.5),
+        hi - lo,
+        Color::srgb(0.8, 0.8, 0.85),
+    );
+    if slosh.enabled && settings.gravity > 0.0 {
+        let centre = Vec2::new((lo.x + hi.x) * 0.5, hi.y - 0.12 * (hi.y - lo.y));
+        let dir = active.0.gravity.normalize_or_zero();
+        gizmos.arrow_2d(
+            centre,
+            centre + dir * 0.1 * (hi.y - lo.y),
+            Color::srgb(1.0, 0.85, 0.2),
+        );
+    }
+}
+
+fn update_overlay(
+    grid: Option<Res<FluidGrid>>,
+    settings: Res<RenderSettings>,
+    mut overlay: Query<(&mut Sprite, &mut Transform, &mut Visibility), With<GridOverlay>>,
+    mut images: ResMut<Assets<Image>>,
+) {
+    let (Some(grid), Ok((mut sprite, mut transform, mut visibility))) =
+        (grid, overlay.single_mut())
+    else {
+        return;
+    };
+    if settings.overlay == Overlay::Off {
+        *visibility = Visibility::Hidden;
+        return;
+    }
+    *visibility = Visibility::Visible;
+    let g = &grid.0.grid;
+    let max_p = g
+        .fluid_cells
+        .iter()
+        .map(|&c| g.pressure[c as usize])
+        .fold(1e-9f32, f32::max);
+    let mut data = vec![0u8; g.nx * g.ny * 4];
+    for j in 0..g.ny {
+        for i in 0..g.nx {
+            let c = g.index(i, j);
+            // Image rows run top to bottom.
+            let px = ((g.ny - 1 - j) * g.nx + i) * 4;
+            let rgba: [u8; 4] = match settings.overlay {
+                Overlay::CellTypes => match g.cell_type[c] {
+                    CellType::Fluid => [40, 90, 200, 90],
+                    CellType::Air => [0, 0, 0, 0],
+                    CellType::Solid => [120, 120, 120, 160],
+                },
+                _ => {
+                    let t = (g.pressure[c] / max_p).clamp(0.0, 1.0);
+                    [
+                        (255.0 * t) as u8,
+                        40,
+                        (255.0 * (1.0 - t)) as u8,
+                        if g.cell_type[c] == CellType::Fluid {
+                            140
+                        } else {
+                            0
+                        },
+                    ]
+                }
+            };
+            data[px..px + 4].copy_from_slice(&rgba);
+        }
+    }
+    let image = Image::new(
+        Extent3d {
+            width: g.nx as u32,
+            height: g.ny as u32,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::RENDER_WORLD,
+    );
+    let mut image = image;
+    image.sampler = bevy::image::ImageSampler::nearest();
+    sprite.image = images.add(image);
+    let size = Vec2::new(g.nx as f32, g.ny as f32) * g.cell_size;
+    sprite.custom_size = Some(size);
+    transform.translation = (size * 0.5).extend(-1.0);
+}

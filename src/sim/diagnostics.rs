@@ -1,0 +1,239 @@
+//! What every step measures: the numbers the CSV, the panel and the tests read.
+//!
+//! Volume is judged from the particle density against the rest density (see
+//! [`super::density::fluid_volume`]); the dam-break front and the wall surface heights are read off
+//! the density grid at half the rest density, which ignores lone spray particles (one particle
+//! alone in a cell reaches only about a third of it).
+
+use super::{MacGrid, Obstacle, Tank, boundary, density};
+use glam::Vec2;
+
+/// Wall-clock time of each stage of one step, in milliseconds (summed over sub-steps).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Gravity and advection.
+    pub integrate: f32,
+    /// Particle separation.
+    pub separate: f32,
+    /// Obstacle and wall collisions, solid marking.
+    pub collide: f32,
+    /// Particle-to-grid transfer and cell typing.
+    pub to_grid: f32,
+    /// Density splat.
+    pub density: f32,
+    /// Pressure projection.
+    pub project: f32,
+    /// Grid-to-particle transfer.
+    pub to_particles: f32,
+    /// These diagnostics.
+    pub diagnose: f32,
+}
+
+impl StageTimes {
+    /// Names and values in step order.
+    pub fn entries(&self) -> [(&'static str, f32); 8] {
+        [
+            ("integrate", self.integrate),
+            ("separate", self.separate),
+            ("collide", self.collide),
+            ("to_grid", self.to_grid),
+            ("density", self.density),
+            ("project", self.project),
+            ("to_particles", self.to_particles),
+            ("diagnose", self.diagnose),
+        ]
+    }
+
+    /// Sum of all stages.
+    pub fn total(&self) -> f32 {
+        self.entries().iter().map(|e| e.1).sum()
+    }
+}
+
+/// One step's measurements. Lengths in metres, `x` from the left wall, heights from the floor.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepDiagnostics {
+    /// Steps completed.
+    pub step: u64,
+    /// Simulated time, s.
+    pub t: f64,
+    /// Particle count.
+    pub particles: usize,
+    /// Kinetic energy per metre of depth, J/m (water at 1000 kg/m³).
+    pub kinetic_energy: f32,
+    /// RMS particle speed, m/s.
+    pub rms_speed: f32,
+    /// Largest particle speed, m/s.
+    pub max_speed: f32,
+    /// Fluid volume against the volume the particles fill at rest density; drops when the
+    /// particles clump.
+    pub volume_ratio: f32,
+    /// Fluid cells.
+    pub fluid_cells: usize,
+    /// Largest divergence error after projection, 1/s.
+    pub div_max: f32,
+    /// RMS divergence error after projection, 1/s.
+    pub div_rms: f32,
+    /// Pressure-solver iterations (summed over sub-steps).
+    pub solver_iterations: u32,
+    /// Final relative residual of the last pressure solve.
+    pub solver_residual: f32,
+    /// Particles inside a solid or outside the tank (should be zero).
+    pub leaks: usize,
+    /// Dam-break front: right end of the water touching the floor, m.
+    pub front_x: f32,
+    /// Free-surface height next to the left wall, m.
+    pub surface_left: f32,
+    /// Free-surface height next to the right wall, m.
+    pub surface_right: f32,
+    /// Sub-steps taken.
+    pub substeps: u32,
+    /// Wall time of the whole step, ms.
+    pub step_ms: f32,
+    /// Per-stage times, ms.
+    pub stages: StageTimes,
+}
+
+/// The CSV header, in the column order of [`StepDiagnostics::csv_row`].
+pub const CSV_HEADER: &str = "step,t,particles,kinetic_energy,rms_speed,max_speed,volume_ratio,fluid_cells,div_max,div_rms,solver_iterations,solver_residual,leaks,front_x,surface_left,surface_right,step_ms";
+
+impl StepDiagnostics {
+    /// One CSV row matching [`CSV_HEADER`].
+    pub fn csv_row(&self) -> String {
+        format!(
+            "{},{:.6},{},{:.6},{:.6},{:.6},{:.6},{},{:.6e},{:.6e},{},{:.6e},{},{:.5},{:.5},{:.5},{:.4}",
+            self.step,
+            self.t,
+            self.particles,
+            self.kinetic_energy,
+            self.rms_speed,
+            self.max_speed,
+            self.volume_ratio,
+            self.fluid_cells,
+            self.div_max,
+            self.div_rms,
+            self.solver_iterations,
+            self.solver_residual,
+            self.leaks,
+            self.front_x,
+            self.surface_left,
+            self.surface_right,
+            self.step_ms
+        )
+    }
+
+    /// Whether any particle quantity went non-finite.
+    pub fn has_nan(&self) -> bool {
+        !(self.kinetic_energy.is_finite()
+            && self.max_speed.is_finite()
+            && self.volume_ratio.is_finite())
+    }
+}
+
+/// Particle-side measurements: `(kinetic energy, rms speed, max speed)` for particles of `mass`.
+pub fn particle_energy(velocities: &[Vec2], mass: f32) -> (f32, f32, f32) {
+    let (mut sum2, mut max2) = (0.0f64, 0.0f32);
+    for v in velocities {
+        let s2 = v.length_squared();
+        sum2 += s2 as f64;
+        max2 = max2.max(s2);
+    }
+    // A NaN anywhere must show, not vanish in `max`.
+    if velocities.iter().any(|v| !v.is_finite()) {
+        return (f32::NAN, f32::NAN, f32::NAN);
+    }
+    let n = velocities.len().max(1) as f64;
+    (
+        (0.5 * mass as f64 * sum2) as f32,
+        (sum2 / n).sqrt() as f32,
+        max2.sqrt(),
+    )
+}
+
+/// Fraction of rest density in cell `c`.
+#[inline]
+fn fill(grid: &MacGrid, c: usize) -> f32 {
+    grid.density[c] / grid.rest_density
+}
+
+/// The half-rest-density crossing between two cell centres `a` (dense) and `b`, as a fraction of
+/// a cell past `a`.
+#[inline]
+fn crossing(fa: f32, fb: f32) -> f32 {
+    if fa <= fb {
+        0.5
+    } else {
+        ((fa - 0.5) / (fa - fb)).clamp(0.0, 1.0)
+    }
+}
+
+/// Free-surface height above the floor in column `i`: the half-rest-density level, scanning up
+/// from the floor through dense cells. Reads the column 2½ cells from the wall, the nearest whose
+/// density the wall does not thin.
+pub fn surface_height(grid: &MacGrid, i: usize) -> f32 {
+    if grid.rest_density <= 0.0 {
+        return 0.0;
+    }
+    let h = grid.cell_size;
+    let mut j = 2;
+    if fill(grid, grid.index(i, j)) < 0.5 {
+        return 0.0;
+    }
+    while j + 1 < grid.ny - 1 && fill(grid, grid.index(i, j + 1)) >= 0.5 {
+        j += 1;
+    }
+    let (fa, fb) = (
+        fill(grid, grid.index(i, j)),
+        fill(grid, grid.index(i, j + 1)),
+    );
+    (j as f32 + 0.5 + crossing(fa, fb)) * h - h
+}
+
+/// Right end of the water touching the floor, from the left wall: scans the two rows above the
+/// floor while they hold at least three quarters of a cell's rest density together.
+pub fn front_position(grid: &MacGrid) -> f32 {
+    if grid.rest_density <= 0.0 {
+        return 0.0;
+    }
+    let h = grid.cell_size;
+    let bottom = |i: usize| fill(grid, grid.index(i, 1)) + fill(grid, grid.index(i, 2));
+    let mut i = 1;
+    if bottom(i) < 0.75 {
+        return 0.0;
+    }
+    while i + 1 < grid.nx - 1 && bottom(i + 1) >= 0.75 {
+        i += 1;
+    }
+    (i as f32 + 1.0) * h - h
+}
+
+/// Everything but the timings and the solver figures, which the step fills in.
+pub fn measure(
+    grid: &MacGrid,
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    obstacles: &[Obstacle],
+    tank: Tank,
+    particle_mass: f32,
+    rest_volume: f32,
+) -> StepDiagnostics {
+    let (kinetic_energy, rms_speed, max_speed) = particle_energy(velocities, particle_mass);
+    let volume = density::fluid_volume(grid);
+    StepDiagnostics {
+        particles: positions.len(),
+        kinetic_energy,
+        rms_speed,
+        max_speed,
+        volume_ratio: if rest_volume > 0.0 {
+            volume / rest_volume
+        } else {
+            0.0
+        },
+        fluid_cells: grid.fluid_cells.len(),
+        leaks: boundary::count_leaks(positions, obstacles, tank),
+        front_x: front_position(grid),
+        surface_left: surface_height(grid, 2),
+        surface_right: surface_height(grid, grid.nx - 3),
+        ..Default::default()
+    }
+}

@@ -1,0 +1,306 @@
+//! The staggered (MAC) velocity grid and its cell classification.
+//!
+//! Harlow & Welch's marker-and-cell layout, as used by Bridson (*Fluid Simulation for Computer
+//! Graphics*, ch. 2) and Müller's Ten Minute Physics #18: cell `(i, j)` covers
+//! `[i·h, (i+1)·h] × [j·h, (j+1)·h]`; `u[i, j]` sits on its left face at `(i·h, (j+½)·h)` and
+//! `v[i, j]` on its bottom face at `((i+½)·h, j·h)`. Every array has one entry per cell, indexed
+//! `i + j·nx`, so a cell and its left/bottom faces share an index.
+//!
+//! The outermost ring of cells is solid: it is the tank. The fluid lives in
+//! `[h, (nx−1)·h] × [h, (ny−1)·h]`, so every stencil in the interior has all four neighbours
+//! without bounds checks.
+
+use glam::Vec2;
+
+/// What a cell holds this step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+#[repr(u8)]
+pub enum CellType {
+    /// Contains at least one particle: pressure is solved here.
+    Fluid,
+    /// Empty: pressure is zero (the free surface).
+    #[default]
+    Air,
+    /// Tank wall or obstacle: faces touching it carry the solid's velocity.
+    Solid,
+}
+
+/// The staggered grid: face velocities, cell types, particle density and pressure.
+#[derive(Clone, Debug)]
+pub struct MacGrid {
+    /// Cells across, including the solid border.
+    pub nx: usize,
+    /// Cells up, including the solid border.
+    pub ny: usize,
+    /// Cell size in metres.
+    pub cell_size: f32,
+    /// `1 / cell_size`.
+    pub inv_cell_size: f32,
+    /// Horizontal velocity on the left face of each cell, m/s.
+    pub u: Vec<f32>,
+    /// Vertical velocity on the bottom face of each cell, m/s.
+    pub v: Vec<f32>,
+    /// `u` as it was after the particle-to-grid transfer, before projection (FLIP needs the change).
+    pub u_prev: Vec<f32>,
+    /// `v` as it was after the particle-to-grid transfer, before projection.
+    pub v_prev: Vec<f32>,
+    /// Transfer weights accumulated on `u` faces (scratch).
+    pub u_weight: Vec<f32>,
+    /// Transfer weights accumulated on `v` faces (scratch).
+    pub v_weight: Vec<f32>,
+    /// Cell classification.
+    pub cell_type: Vec<CellType>,
+    /// Whether a cell is a tank wall or obstacle, independent of this step's particles.
+    pub solid: Vec<bool>,
+    /// Velocity of the solid occupying a cell (zero for tank walls), m/s.
+    pub solid_velocity: Vec<Vec2>,
+    /// Particles per cell, splatted bilinearly onto cell centres.
+    pub density: Vec<f32>,
+    /// Density of undisturbed water in particles per cell, from the packing; `0` until known.
+    pub rest_density: f32,
+    /// Kinematic pressure scaled by `dt / (ρ·h)` (the projection's unknown), warm start for PCG.
+    pub pressure: Vec<f32>,
+    /// Indices of this step's fluid cells in row-major order: the projection works only on these.
+    pub fluid_cells: Vec<u32>,
+}
+
+impl MacGrid {
+    /// An empty grid of `nx × ny` cells of size `cell_size`, with its border ring solid.
+    ///
+    /// # Panics
+    /// If `nx` or `ny` is below 3 or `cell_size` is not positive: scenes validate first.
+    pub fn new(nx: usize, ny: usize, cell_size: f32) -> Self {
+        assert!(
+            nx >= 3 && ny >= 3 && cell_size > 0.0,
+            "grid must be at least 3×3 cells of positive size"
+        );
+        let n = nx * ny;
+        let mut grid = Self {
+            nx,
+            ny,
+            cell_size,
+            inv_cell_size: 1.0 / cell_size,
+            u: vec![0.0; n],
+            v: vec![0.0; n],
+            u_prev: vec![0.0; n],
+            v_prev: vec![0.0; n],
+            u_weight: vec![0.0; n],
+            v_weight: vec![0.0; n],
+            cell_type: vec![CellType::Air; n],
+            solid: vec![false; n],
+            solid_velocity: vec![Vec2::ZERO; n],
+            density: vec![0.0; n],
+            rest_density: 0.0,
+            pressure: vec![0.0; n],
+            fluid_cells: Vec::with_capacity(n),
+        };
+        grid.reset_solids();
+        grid
+    }
+
+    /// Number of cells.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// Always false: a grid has at least 3×3 cells.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Index of cell `(i, j)`.
+    #[inline]
+    pub fn index(&self, i: usize, j: usize) -> usize {
+        i + j * self.nx
+    }
+
+    /// Lower-left corner of the fluid region (inner face of the tank walls), m.
+    #[inline]
+    pub fn interior_min(&self) -> Vec2 {
+        Vec2::splat(self.cell_size)
+    }
+
+    /// Upper-right corner of the fluid region, m.
+    #[inline]
+    pub fn interior_max(&self) -> Vec2 {
+        Vec2::new((self.nx - 1) as f32, (self.ny - 1) as f32) * self.cell_size
+    }
+
+    /// Interior size (tank width and height), m.
+    #[inline]
+    pub fn interior_size(&self) -> Vec2 {
+        self.interior_max() - self.interior_min()
+    }
+
+    /// The cell containing world point `p`, clamped into the grid.
+    #[inline]
+    pub fn cell_of(&self, p: Vec2) -> (usize, usize) {
+        let i = ((p.x * self.inv_cell_size) as isize).clamp(0, self.nx as isize - 1) as usize;
+        let j = ((p.y * self.inv_cell_size) as isize).clamp(0, self.ny as isize - 1) as usize;
+        (i, j)
+    }
+
+    /// Marks only the tank walls solid, at rest.
+    pub fn reset_solids(&mut self) {
+        let (nx, ny) = (self.nx, self.ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = i + j * nx;
+                let wall = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
+                self.solid[c] = wall;
+                self.solid_velocity[c] = Vec2::ZERO;
+            }
+        }
+    }
+
+    /// Marks every interior cell whose centre lies inside the circle solid, moving with `velocity`.
+    pub fn mark_solid_circle(&mut self, center: Vec2, radius: f32, velocity: Vec2) {
+        let h = self.cell_size;
+        let lo = ((center - Vec2::splat(radius)) * self.inv_cell_size)
+            .floor()
+            .max(Vec2::ONE);
+        let hi = ((center + Vec2::splat(radius)) * self.inv_cell_size)
+            .ceil()
+            .min(Vec2::new((self.nx - 2) as f32, (self.ny - 2) as f32));
+        if lo.x > hi.x || lo.y > hi.y {
+            return;
+        }
+        let r2 = radius * radius;
+        for j in lo.y as usize..=hi.y as usize {
+            for i in lo.x as usize..=hi.x as usize {
+                let centre = Vec2::new((i as f32 + 0.5) * h, (j as f32 + 0.5) * h);
+                if centre.distance_squared(center) < r2 {
+                    let c = self.index(i, j);
+                    self.solid[c] = true;
+                    self.solid_velocity[c] = velocity;
+                }
+            }
+        }
+    }
+
+    /// Sets every face that touches a solid cell to that solid's velocity (the no-penetration
+    /// condition), so a moving obstacle pushes the water in the projection.
+    pub fn enforce_solid_velocities(&mut self) {
+        let nx = self.nx;
+        for j in 0..self.ny {
+            for i in 0..nx {
+                let c = i + j * nx;
+                if i > 0 && (self.solid[c] || self.solid[c - 1]) {
+                    let s = if self.solid[c] { c } else { c - 1 };
+                    self.u[c] = self.solid_velocity[s].x;
+                }
+                if j > 0 && (self.solid[c] || self.solid[c - nx]) {
+                    let s = if self.solid[c] { c } else { c - nx };
+                    self.v[c] = self.solid_velocity[s].y;
+                }
+            }
+        }
+    }
+
+    /// Velocity divergence of cell `c` in face-velocity units (m/s): `Σ outflow`. Divide by the
+    /// cell size for 1/s.
+    #[inline]
+    pub fn divergence(&self, c: usize) -> f32 {
+        self.u[c + 1] - self.u[c] + self.v[c + self.nx] - self.v[c]
+    }
+
+    /// Bilinear sample of the `u` field at `p` (no masking).
+    pub fn sample_u(&self, p: Vec2) -> f32 {
+        let (idx, w) = self.stencil(p, Vec2::new(0.0, 0.5));
+        idx.iter().zip(w).map(|(&c, w)| self.u[c] * w).sum()
+    }
+
+    /// Bilinear sample of the `v` field at `p` (no masking).
+    pub fn sample_v(&self, p: Vec2) -> f32 {
+        let (idx, w) = self.stencil(p, Vec2::new(0.5, 0.0));
+        idx.iter().zip(w).map(|(&c, w)| self.v[c] * w).sum()
+    }
+
+    /// The four grid nodes around `p` on a lattice shifted by `offset` cells, with their bilinear
+    /// weights, ordered `(i, j), (i+1, j), (i, j+1), (i+1, j+1)`.
+    #[inline]
+    pub fn stencil(&self, p: Vec2, offset: Vec2) -> ([usize; 4], [f32; 4]) {
+        let (idx, w, _) = self.stencil_with_gradient(p, offset);
+        (idx, w)
+    }
+
+    /// [`Self::stencil`] plus each weight's gradient with respect to `p` (for APIC).
+    #[inline]
+    pub fn stencil_with_gradient(
+        &self,
+        p: Vec2,
+        offset: Vec2,
+    ) -> ([usize; 4], [f32; 4], [Vec2; 4]) {
+        let f = p * self.inv_cell_size - offset;
+        let max = Vec2::new((self.nx - 2) as f32, (self.ny - 2) as f32);
+        let base = f.floor().clamp(Vec2::ZERO, max);
+        let t = (f - base).clamp(Vec2::ZERO, Vec2::ONE);
+        let c = base.x as usize + base.y as usize * self.nx;
+        let (sx, sy) = (1.0 - t.x, 1.0 - t.y);
+        let g = self.inv_cell_size;
+        (
+            [c, c + 1, c + self.nx, c + self.nx + 1],
+            [sx * sy, t.x * sy, sx * t.y, t.x * t.y],
+            [
+                Vec2::new(-sy, -sx) * g,
+                Vec2::new(sy, -t.x) * g,
+                Vec2::new(-t.y, sx) * g,
+                Vec2::new(t.y, t.x) * g,
+            ],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stencil_weights_sum_to_one_and_reproduce_linear_fields() {
+        let grid = MacGrid::new(12, 9, 0.1);
+        for k in 0..50 {
+            let p = Vec2::new(0.1 + 0.017 * k as f32, 0.1 + 0.013 * k as f32);
+            for offset in [Vec2::new(0.0, 0.5), Vec2::new(0.5, 0.0), Vec2::splat(0.5)] {
+                let (idx, w, grad) = grid.stencil_with_gradient(p, offset);
+                assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+                assert!(grad.iter().sum::<Vec2>().length() < 1e-4);
+                // A linear field f(x) = 2x + 3y is interpolated exactly and its gradient recovered.
+                let node = |c: usize| {
+                    let (i, j) = (c % grid.nx, c / grid.nx);
+                    (Vec2::new(i as f32, j as f32) + offset) * grid.cell_size
+                };
+                let f = |q: Vec2| 2.0 * q.x + 3.0 * q.y;
+                let value: f32 = idx.iter().zip(w).map(|(&c, w)| w * f(node(c))).sum();
+                let gradient: Vec2 = idx.iter().zip(grad).map(|(&c, g)| g * f(node(c))).sum();
+                assert!((value - f(p)).abs() < 1e-4, "value {value} vs {}", f(p));
+                assert!(
+                    (gradient - Vec2::new(2.0, 3.0)).length() < 1e-2,
+                    "gradient {gradient}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn border_ring_is_solid_and_interior_is_not() {
+        let grid = MacGrid::new(6, 5, 0.5);
+        let solid: usize = grid.solid.iter().filter(|&&s| s).count();
+        assert_eq!(solid, 2 * 6 + 2 * 5 - 4);
+        assert!(!grid.solid[grid.index(1, 1)]);
+        assert_eq!(grid.interior_size(), Vec2::new(2.0, 1.5));
+    }
+
+    #[test]
+    fn moving_obstacle_faces_carry_its_velocity() {
+        let mut grid = MacGrid::new(20, 20, 0.1);
+        grid.mark_solid_circle(Vec2::new(1.0, 1.0), 0.25, Vec2::new(3.0, -1.0));
+        grid.enforce_solid_velocities();
+        let c = grid.index(10, 10);
+        assert!(grid.solid[c]);
+        assert_eq!(grid.u[c], 3.0);
+        assert_eq!(grid.v[c], -1.0);
+        assert_eq!(grid.u[grid.index(2, 10)], 0.0);
+    }
+}

@@ -1,0 +1,57 @@
+//! The numerical core: a 2D FLIP/PIC/APIC water solver on a staggered grid.
+//!
+//! Bevy-free by design (glam and rand only): every stage works on plain slices of particle
+//! positions and velocities, so the sandbox hands it ECS component slices without copying, and
+//! the CLI and tests drive it directly.
+//!
+//! One step ([`step`]), after Zhu & Bridson 2005 and Müller's Ten Minute Physics #18:
+//! 1. [`step::integrate`]: gravity (a vector: sloshing tilts it) and advection;
+//! 2. [`step::separate`]: push overlapping particles apart ([`separation`]);
+//! 3. [`step::collide`]: walls and obstacles, obstacles marked solid ([`boundary`]);
+//! 4. [`step::to_grid`]: splat velocities onto the MAC faces, type cells ([`transfer`]);
+//! 5. [`step::update_density`]: particles per cell for drift compensation ([`density`]);
+//! 6. [`step::project`]: divergence-free velocity ([`pressure`]: SOR or MIC(0)-PCG);
+//! 7. [`step::to_particles`]: PIC/FLIP blend or APIC back to the particles ([`transfer`]).
+//!
+//! [`cfl`] decides the sub-steps, [`diagnostics`] measures every step, [`scene`] builds the
+//! set-ups, and [`Simulation`] ties it together for headless use.
+//!
+//! # Accuracy
+//! - Faces between two air cells are not extrapolated; the grid-to-particle step renormalises
+//!   over faces that touch fluid or solid, as Müller does. Particles at a thin splash see fewer
+//!   faces and fall back on their own velocity.
+//! - Obstacles are voxelised: a cell is solid when its centre is inside the circle, so the
+//!   obstacle's grid shape is stair-stepped at the cell size. Particles collide with the true
+//!   circle.
+//! - SOR at a fixed iteration count leaves divergence that grows with resolution (the error
+//!   shows as volume loss and bouncy water); PCG iterates to its tolerance instead.
+//! - Drift compensation only pushes compressed cells apart; it never pulls sparse ones together.
+//! - With the grid solve off (a comparison mode), water is a granular pile held up by two
+//!   separation passes; it jitters at about `g·dt` instead of resting.
+
+pub mod boundary;
+pub mod cfl;
+pub mod density;
+pub mod diagnostics;
+pub mod emitter;
+pub mod grid;
+pub mod params;
+pub mod pressure;
+pub mod scene;
+pub mod separation;
+pub mod simulation;
+pub mod step;
+pub mod transfer;
+
+#[cfg(test)]
+mod physics_tests;
+
+pub use boundary::{Obstacle, Tank};
+pub use diagnostics::{CSV_HEADER, StageTimes, StepDiagnostics};
+pub use grid::{CellType, MacGrid};
+pub use params::{FluidParams, ParamError, PressureSolver, Transfer};
+pub use pressure::{PressureWorkspace, ProjectionStats};
+pub use scene::{Scene, SceneConfig, SceneKind, Slosh, SloshMode};
+pub use separation::ParticleHash;
+pub use simulation::{Simulation, state_hash};
+pub use step::FluidState;

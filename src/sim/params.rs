@@ -1,0 +1,265 @@
+//! Solver parameters: one documented struct instead of a dozen positional arguments.
+//!
+//! Müller's Ten Minute Physics #18 `simulate()` takes eleven positional arguments; here every knob
+//! lives in [`FluidParams`], documented with what raising or lowering it does, and
+//! [`FluidParams::validate`] rejects nonsense before it can reach the solver.
+
+use glam::Vec2;
+use std::fmt;
+
+/// Standard gravity, m/s².
+pub const STANDARD_GRAVITY: f32 = 9.81;
+
+/// How velocities move from the grid back to the particles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Transfer {
+    /// The PIC/FLIP blend of Zhu & Bridson 2005, weighted by [`FluidParams::flip_ratio`].
+    #[default]
+    Flip,
+    /// Affine particle-in-cell (Jiang et al. 2015): each particle carries a velocity gradient, so
+    /// rotation survives the round trip without FLIP's noise. Ignores `flip_ratio`.
+    Apic,
+}
+
+/// The linear solver behind the pressure projection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum PressureSolver {
+    /// Gauss–Seidel with over-relaxation and a fixed iteration count (the seed thesis and Müller's
+    /// method). Cheap per iteration, but leaves divergence behind when the count is low.
+    Sor,
+    /// Conjugate gradient with a MIC(0) preconditioner (Bridson, *Fluid Simulation for Computer
+    /// Graphics*, ch. 5), warm-started and iterated to a relative tolerance.
+    #[default]
+    Pcg,
+}
+
+/// Everything the FLIP step needs besides the grid and the particles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FluidParams {
+    /// Gravity vector in m/s². The sloshing mode tilts it. Default: `(0, -9.81)`.
+    pub gravity: Vec2,
+    /// PIC/FLIP blend: 0 is pure PIC (stable, viscous), 1 is pure FLIP (lively, noisy).
+    /// Default: `0.9`.
+    pub flip_ratio: f32,
+    /// Grid-to-particle transfer. Default: [`Transfer::Flip`].
+    pub transfer: Transfer,
+    /// Pressure solver. Default: [`PressureSolver::Pcg`].
+    pub solver: PressureSolver,
+    /// Fixed iteration count for [`PressureSolver::Sor`]; more iterations, less divergence.
+    /// Default: `50`.
+    pub sor_iterations: u32,
+    /// SOR over-relaxation factor in (0, 2); 1 is plain Gauss–Seidel, 1.9 converges fastest on
+    /// the tank. Default: `1.9`.
+    pub over_relaxation: f32,
+    /// Relative residual (max norm against the right-hand side) at which [`PressureSolver::Pcg`]
+    /// stops. Lower is more incompressible and slower. Default: `1e-3`.
+    pub tolerance: f32,
+    /// Iteration cap for [`PressureSolver::Pcg`]. Default: `200`.
+    pub max_iterations: u32,
+    /// Particle separation passes per step (Müller #18); `0` switches separation off, which lets
+    /// particles clump. Default: `2`.
+    pub separation_iterations: u32,
+    /// Push compressed regions apart in the pressure solve (drift compensation, Müller #18), so
+    /// that the fluid keeps its volume over long runs. Default: `true`.
+    pub drift_compensation: bool,
+    /// How much of a cell's excess density drift compensation removes per step; higher corrects
+    /// faster but can jitter. Default: `1.0`.
+    pub drift_stiffness: f32,
+    /// Largest distance, in cells, any particle or obstacle may travel in one sub-step; a step is
+    /// split only when this is exceeded. Default: `2.0`.
+    pub max_cfl: f32,
+    /// Cap on sub-steps per step, so a huge `dt` degrades rather than stalls. Default: `10`.
+    pub max_substeps: u32,
+    /// Run the grid part of the step (transfers and projection); off, particles only fall and
+    /// collide (the seed's performance comparison mode). Default: `true`.
+    pub fluid_solve: bool,
+    /// Run particle separation and collisions; off, particles are only clamped to the tank (the
+    /// seed's comparison mode). Default: `true`.
+    pub collisions: bool,
+}
+
+impl Default for FluidParams {
+    fn default() -> Self {
+        Self {
+            gravity: Vec2::new(0.0, -STANDARD_GRAVITY),
+            flip_ratio: 0.9,
+            transfer: Transfer::Flip,
+            solver: PressureSolver::Pcg,
+            sor_iterations: 50,
+            over_relaxation: 1.9,
+            tolerance: 1e-3,
+            max_iterations: 200,
+            separation_iterations: 2,
+            drift_compensation: true,
+            drift_stiffness: 1.0,
+            max_cfl: 2.0,
+            max_substeps: 10,
+            fluid_solve: true,
+            collisions: true,
+        }
+    }
+}
+
+/// Why a parameter set was rejected.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamError {
+    /// The offending field.
+    pub field: &'static str,
+    /// What was wrong with it.
+    pub reason: String,
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "invalid {}: {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for ParamError {}
+
+pub(crate) fn check(
+    ok: bool,
+    field: &'static str,
+    reason: impl FnOnce() -> String,
+) -> Result<(), ParamError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field,
+            reason: reason(),
+        })
+    }
+}
+
+pub(crate) fn check_range(
+    field: &'static str,
+    value: f32,
+    lo: f32,
+    hi: f32,
+) -> Result<(), ParamError> {
+    check(
+        value.is_finite() && value >= lo && value <= hi,
+        field,
+        || format!("{value} is not a number in [{lo}, {hi}]"),
+    )
+}
+
+impl FluidParams {
+    /// Rejects values the solver cannot work with, naming the field and the accepted range.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check(
+            self.gravity.is_finite() && self.gravity.length() <= 1000.0,
+            "gravity",
+            || format!("{:?} must be finite and at most 1000 m/s²", self.gravity),
+        )?;
+        check_range("flip_ratio", self.flip_ratio, 0.0, 1.0)?;
+        check(self.sor_iterations <= 100_000, "sor_iterations", || {
+            format!("{} is more than 100000", self.sor_iterations)
+        })?;
+        check(
+            self.over_relaxation.is_finite()
+                && self.over_relaxation > 0.0
+                && self.over_relaxation < 2.0,
+            "over_relaxation",
+            || format!("{} must lie in (0, 2)", self.over_relaxation),
+        )?;
+        check(
+            self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0,
+            "tolerance",
+            || format!("{} must lie in (0, 1)", self.tolerance),
+        )?;
+        check(
+            (1..=100_000).contains(&self.max_iterations),
+            "max_iterations",
+            || format!("{} must lie in [1, 100000]", self.max_iterations),
+        )?;
+        check(
+            self.separation_iterations <= 100,
+            "separation_iterations",
+            || format!("{} is more than 100", self.separation_iterations),
+        )?;
+        check_range("drift_stiffness", self.drift_stiffness, 0.0, 10.0)?;
+        check(
+            self.max_cfl.is_finite() && self.max_cfl >= 0.1 && self.max_cfl <= 100.0,
+            "max_cfl",
+            || format!("{} must lie in [0.1, 100]", self.max_cfl),
+        )?;
+        check(
+            (1..=1000).contains(&self.max_substeps),
+            "max_substeps",
+            || format!("{} must lie in [1, 1000]", self.max_substeps),
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        assert_eq!(FluidParams::default().validate(), Ok(()));
+    }
+
+    #[test]
+    fn nonsense_is_rejected_with_the_field_named() {
+        let cases: Vec<(&str, FluidParams)> = vec![
+            (
+                "flip_ratio",
+                FluidParams {
+                    flip_ratio: 1.5,
+                    ..Default::default()
+                },
+            ),
+            (
+                "flip_ratio",
+                FluidParams {
+                    flip_ratio: f32::NAN,
+                    ..Default::default()
+                },
+            ),
+            (
+                "gravity",
+                FluidParams {
+                    gravity: Vec2::new(f32::NAN, 0.0),
+                    ..Default::default()
+                },
+            ),
+            (
+                "over_relaxation",
+                FluidParams {
+                    over_relaxation: 2.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "tolerance",
+                FluidParams {
+                    tolerance: 0.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "max_substeps",
+                FluidParams {
+                    max_substeps: 0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "max_cfl",
+                FluidParams {
+                    max_cfl: -1.0,
+                    ..Default::default()
+                },
+            ),
+        ];
+        for (field, params) in cases {
+            let err = params.validate().expect_err(field);
+            assert_eq!(err.field, field);
+            assert!(err.to_string().contains(field));
+        }
+    }
+}

@@ -1,0 +1,243 @@
+//! Scenario tests of the core: each runs a scene and asserts a physical quantity.
+
+use super::*;
+use glam::Vec2;
+
+fn scene(kind: SceneKind, resolution: u32) -> Simulation {
+    Simulation::new(
+        SceneConfig {
+            kind,
+            resolution: Some(resolution),
+            ..Default::default()
+        }
+        .build()
+        .unwrap(),
+    )
+}
+
+fn run_for(sim: &mut Simulation, seconds: f32, dt: f32) -> Vec<StepDiagnostics> {
+    let steps = (seconds / dt).round() as usize;
+    (0..steps).map(|_| *sim.step(dt)).collect()
+}
+
+#[test]
+fn still_water_stays_still() {
+    let mut sim = scene(SceneKind::Still, 50);
+    assert_eq!(sim.params.solver, PressureSolver::Pcg);
+    let history = run_for(&mut sim, 5.0, 1.0 / 60.0);
+    let last = history.last().unwrap();
+    assert!(
+        last.rms_speed < 1e-3,
+        "RMS speed after 5 s: {} m/s",
+        last.rms_speed
+    );
+    assert!(
+        (last.surface_left - 0.5).abs() < 0.02,
+        "surface at {} m",
+        last.surface_left
+    );
+    assert!(history.iter().all(|d| d.leaks == 0));
+}
+
+#[test]
+fn volume_is_kept_while_sloshing() {
+    let mut sim = scene(SceneKind::Slosh, 40);
+    let history = run_for(&mut sim, 30.0, 1.0 / 60.0);
+    let (lo, hi) = history.iter().fold((f32::MAX, f32::MIN), |(lo, hi), d| {
+        (lo.min(d.volume_ratio), hi.max(d.volume_ratio))
+    });
+    assert!(
+        lo > 0.99 && hi < 1.01,
+        "volume ratio ranged {lo:.4}..{hi:.4}"
+    );
+    // It really sloshed: the surface at the walls moved.
+    let swing = history
+        .iter()
+        .map(|d| d.surface_left - d.surface_right)
+        .fold(0.0f32, |m, s| m.max(s.abs()));
+    assert!(swing > 0.03, "surface difference only reached {swing} m");
+}
+
+#[test]
+fn projection_meets_the_tolerance_in_a_running_scene() {
+    let mut sim = scene(SceneKind::DamBreak, 40);
+    sim.params.drift_compensation = false;
+    sim.params.tolerance = 1e-4;
+    for d in run_for(&mut sim, 0.5, 1.0 / 60.0) {
+        assert!(
+            d.solver_residual <= 1e-4,
+            "step {}: residual {}",
+            d.step,
+            d.solver_residual
+        );
+    }
+    // The divergence left behind is tiny next to the flow's own scale (speed / cell size).
+    let d = sim.diagnostics;
+    let scale = d.max_speed / sim.state.grid.cell_size;
+    assert!(
+        d.div_max < 1e-3 * scale,
+        "div_max {} against {scale}",
+        d.div_max
+    );
+}
+
+#[test]
+fn sor_with_few_iterations_leaves_more_divergence_than_pcg() {
+    let mut pcg = scene(SceneKind::DamBreak, 40);
+    let mut sor = scene(SceneKind::DamBreak, 40);
+    sor.params.solver = PressureSolver::Sor;
+    sor.params.sor_iterations = 20;
+    let a = run_for(&mut pcg, 0.5, 1.0 / 60.0);
+    let b = run_for(&mut sor, 0.5, 1.0 / 60.0);
+    let mean = |h: &[StepDiagnostics]| h.iter().map(|d| d.div_rms).sum::<f32>() / h.len() as f32;
+    assert!(
+        mean(&b) > 5.0 * mean(&a),
+        "SOR-20 div {} vs PCG {}",
+        mean(&b),
+        mean(&a)
+    );
+}
+
+#[test]
+fn fast_obstacle_through_water_leaks_nothing() {
+    let mut sim = scene(SceneKind::Tank, 50);
+    sim.obstacles[0].position = Vec2::new(0.3, 1.0);
+    sim.obstacles[0].velocity = Vec2::new(10.0, 0.0);
+    let before: f32 = sim.positions.iter().map(|p| p.x).sum();
+    let mut substeps = 0;
+    for _ in 0..20 {
+        let d = *sim.step(1.0 / 60.0);
+        assert_eq!(d.leaks, 0, "step {}", d.step);
+        assert!(!d.has_nan());
+        substeps = substeps.max(d.substeps);
+        // Sweep back and forth through the block.
+        let o = &mut sim.obstacles[0];
+        if o.position.x > 3.0 {
+            o.velocity.x = -10.0;
+        } else if o.position.x < 0.4 {
+            o.velocity.x = 10.0;
+        }
+    }
+    assert!(
+        substeps >= 2,
+        "10 m/s should force sub-steps, got {substeps}"
+    );
+    assert!(sim.positions.iter().all(|p| p.is_finite()));
+    let after: f32 = sim.positions.iter().map(|p| p.x).sum();
+    assert!(after != before, "the obstacle moved no water");
+}
+
+#[test]
+fn pic_loses_more_kinetic_energy_than_flip() {
+    let mut energies = Vec::new();
+    for flip_ratio in [0.0, 1.0] {
+        let mut sim = scene(SceneKind::DamBreak, 40);
+        sim.params.flip_ratio = flip_ratio;
+        let history = run_for(&mut sim, 0.6, 1.0 / 60.0);
+        energies.push(history.iter().map(|d| d.kinetic_energy).sum::<f32>());
+    }
+    let (pic, flip) = (energies[0], energies[1]);
+    assert!(pic < 0.97 * flip, "PIC kept {pic:.1}, FLIP {flip:.1}");
+}
+
+#[test]
+fn large_time_step_stays_stable_by_substepping() {
+    let mut sim = scene(SceneKind::DamBreak, 40);
+    let history = run_for(&mut sim, 2.0, 0.1);
+    assert!(
+        history.iter().any(|d| d.substeps > 1),
+        "dt = 0.1 s never sub-stepped"
+    );
+    for d in &history {
+        assert!(!d.has_nan() && d.leaks == 0, "step {}: {d:?}", d.step);
+        assert!(
+            d.max_speed < 15.0,
+            "step {}: max speed {}",
+            d.step,
+            d.max_speed
+        );
+        assert!(
+            d.volume_ratio > 0.9,
+            "step {}: volume {}",
+            d.step,
+            d.volume_ratio
+        );
+    }
+}
+
+#[test]
+fn dam_break_front_follows_martin_and_moyce() {
+    // Martin & Moyce (1952), square column: Z = x/a ≈ 2.56 at T = t·√(2g/a) ≈ 2.2, i.e. t = 0.5 s for a = 1 m.
+    let mut sim = scene(SceneKind::DamBreak, 48);
+    let history = run_for(&mut sim, 0.5, 1.0 / 60.0);
+    let front = history.last().unwrap().front_x;
+    assert!(
+        (2.2..2.95).contains(&front),
+        "front at {front} m after 0.5 s"
+    );
+    assert!(
+        history
+            .windows(2)
+            .all(|w| w[1].front_x >= w[0].front_x - 0.05),
+        "the front retreated"
+    );
+}
+
+#[test]
+fn same_scene_and_settings_give_a_bit_identical_state() {
+    let hash = |transfer| {
+        let mut sim = scene(SceneKind::Tank, 30);
+        sim.params.transfer = transfer;
+        sim.obstacles[0].velocity = Vec2::new(-2.0, 0.5);
+        run_for(&mut sim, 0.5, 1.0 / 60.0);
+        sim.state_hash()
+    };
+    assert_eq!(hash(Transfer::Flip), hash(Transfer::Flip));
+    assert_eq!(hash(Transfer::Apic), hash(Transfer::Apic));
+    assert_ne!(hash(Transfer::Flip), hash(Transfer::Apic));
+}
+
+#[test]
+fn apic_runs_the_dam_break_without_leaks_or_blow_up() {
+    let mut sim = scene(SceneKind::DamBreak, 40);
+    sim.params.transfer = Transfer::Apic;
+    for d in run_for(&mut sim, 1.0, 1.0 / 60.0) {
+        assert!(!d.has_nan() && d.leaks == 0 && d.max_speed < 12.0, "{d:?}");
+    }
+}
+
+#[test]
+fn without_fluid_solve_raised_water_falls_back_and_rests() {
+    let mut sim = scene(SceneKind::Still, 30);
+    sim.params.fluid_solve = false;
+    let mean_y = |sim: &Simulation| {
+        sim.positions.iter().map(|p| p.y).sum::<f32>() / sim.positions.len() as f32
+    };
+    let resting = mean_y(&sim);
+    for p in &mut sim.positions {
+        p.y += 0.3;
+    }
+    let history = run_for(&mut sim, 2.0, 1.0 / 60.0);
+    // Free fall from 0.3 m takes 0.25 s and reaches about 2.4 m/s.
+    let fastest = history.iter().map(|d| d.max_speed).fold(0.0, f32::max);
+    assert!(fastest > 2.0, "never fell: fastest {fastest} m/s");
+    // Without pressure it lands as a loose granular pile, higher than packed water but settled.
+    assert!(
+        mean_y(&sim) < resting + 0.3,
+        "mean height {} vs {resting}",
+        mean_y(&sim)
+    );
+    let last = history.last().unwrap();
+    assert!(history.iter().all(|d| d.leaks == 0 && !d.has_nan()));
+    // Two separation passes cannot settle a pile exactly: it jitters at about g·dt, but boundedly.
+    let late = history[history.len() - 30..]
+        .iter()
+        .map(|d| d.rms_speed)
+        .fold(0.0, f32::max);
+    assert!(
+        late < 0.6,
+        "the pile keeps moving at RMS {late} m/s (max {})",
+        last.max_speed
+    );
+    assert!(last.max_speed < 3.0, "max speed {}", last.max_speed);
+}

@@ -1,0 +1,310 @@
+//! Pressure projection: make the grid velocity divergence-free in the fluid cells.
+//!
+//! Chorin's projection on the MAC grid as in Bridson, *Fluid Simulation for Computer Graphics*
+//! (ch. 5): for every fluid cell, `Σ_non-solid (p_c − p_n) = target_c − div_c`, with `p = 0` in air
+//! (the free surface) and no flow through solid faces, which carry the solid's velocity. The
+//! unknown is the pressure scaled by `dt / (ρ·h)`, so the update is simply
+//! `u_face −= p_right − p_left`. [`project`] builds this system ([`PressureSystem`]) and hands it to
+//! a linear solver, [`sor::solve_sor`] or [`pcg::solve_pcg`]; the system knows nothing of either.
+//!
+//! `target_c` is zero unless drift compensation is on: then a cell holding more particles than
+//! the rest density (beyond a small dead band) is given a small outflow,
+//! `k·(ρ/ρ₀ − 1 − band)·h/dt`, that undoes the compression over about one step (Müller, Ten
+//! Minute Physics #18).
+//!
+//! Only fluid cells are visited ([`MacGrid::fluid_cells`]): air and solid cells cost nothing.
+
+pub mod pcg;
+pub mod sor;
+
+use super::{CellType, FluidParams, MacGrid, PressureSolver};
+
+/// The Poisson system of one projection, stored per cell (zero outside the fluid).
+#[derive(Clone, Debug, Default)]
+pub struct PressureSystem {
+    /// Cells across, for the vertical neighbours.
+    pub nx: usize,
+    /// Diagonal: number of non-solid neighbours of each fluid cell.
+    pub diag: Vec<f32>,
+    /// Right-hand side `target − div` in face-velocity units.
+    pub rhs: Vec<f32>,
+}
+
+impl PressureSystem {
+    /// Sum of the four neighbours of `c` in `x`; `x` must be zero outside the fluid, which makes
+    /// this exactly the off-diagonal part of the row.
+    #[inline]
+    pub fn neighbour_sum(&self, x: &[f32], c: usize) -> f32 {
+        x[c - 1] + x[c + 1] + x[c - self.nx] + x[c + self.nx]
+    }
+
+    /// `(A·x)_c`.
+    #[inline]
+    pub fn apply(&self, x: &[f32], c: usize) -> f32 {
+        self.diag[c] * x[c] - self.neighbour_sum(x, c)
+    }
+
+    /// Largest `|b − A·x|` over the fluid cells.
+    pub fn residual_max(&self, x: &[f32], fluid_cells: &[u32]) -> f32 {
+        fluid_cells
+            .iter()
+            .map(|&c| (self.rhs[c as usize] - self.apply(x, c as usize)).abs())
+            .fold(0.0, f32::max)
+    }
+}
+
+/// Scratch buffers of the projection, kept between steps so a step allocates nothing.
+#[derive(Clone, Debug, Default)]
+pub struct PressureWorkspace {
+    /// The system being solved.
+    pub system: PressureSystem,
+    /// PCG buffers.
+    pub pcg: pcg::PcgBuffers,
+}
+
+/// What one projection did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ProjectionStats {
+    /// Solver iterations (sweeps for SOR).
+    pub iterations: u32,
+    /// Final residual relative to the right-hand side, max norm.
+    pub residual: f32,
+    /// Largest remaining divergence error `|div − target|` in a fluid cell, 1/s.
+    pub div_max: f32,
+    /// RMS of the remaining divergence error over the fluid cells, 1/s.
+    pub div_rms: f32,
+}
+
+/// Compression that drift compensation leaves alone, as a fraction of the rest density.
+///
+/// Hexagonal packing splatted onto the grid already reads up to 3.8% above the rest density in
+/// some cells (the lattice aliases against the cells); correcting that would set still water in
+/// motion at about `0.04·h/dt`. Real drift clumps particles by tens of percent.
+pub const DRIFT_DEAD_BAND: f32 = 0.05;
+
+/// Divergence target of cell `c` for drift compensation, in face-velocity units.
+#[inline]
+fn drift_target(grid: &MacGrid, c: usize, stiffness_h_over_dt: f32) -> f32 {
+    if stiffness_h_over_dt == 0.0 {
+        return 0.0;
+    }
+    let excess = grid.density[c] / grid.rest_density - 1.0 - DRIFT_DEAD_BAND;
+    if excess > 0.0 {
+        stiffness_h_over_dt * excess
+    } else {
+        0.0
+    }
+}
+
+/// Projects the grid velocity onto its divergence-free part (plus the drift target) over `dt`.
+pub fn project(
+    grid: &mut MacGrid,
+    workspace: &mut PressureWorkspace,
+    params: &FluidParams,
+    dt: f32,
+) -> ProjectionStats {
+    let n = grid.len();
+    let nx = grid.nx;
+    let system = &mut workspace.system;
+    system.nx = nx;
+    system.diag.resize(n, 0.0);
+    system.rhs.resize(n, 0.0);
+    let drift = if params.drift_compensation && grid.rest_density > 0.0 && dt > 0.0 {
+        params.drift_stiffness * grid.cell_size / dt
+    } else {
+        0.0
+    };
+
+    // Pressure is zero outside the fluid; inside it keeps last step's value as a warm start.
+    for (p, &t) in grid.pressure.iter_mut().zip(&grid.cell_type) {
+        if t != CellType::Fluid {
+            *p = 0.0;
+        }
+    }
+    let open = |c: usize| (grid.cell_type[c] != CellType::Solid) as u32 as f32;
+    for &c in &grid.fluid_cells {
+        let c = c as usize;
+        let diag = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+        system.diag[c] = diag;
+        system.rhs[c] = if diag > 0.0 {
+            drift_target(grid, c, drift) - grid.divergence(c)
+        } else {
+            0.0
+        };
+        if diag == 0.0 {
+            grid.pressure[c] = 0.0;
+        }
+    }
+
+    let (iterations, residual) = match params.solver {
+        PressureSolver::Sor => {
+            sor::solve_sor(
+                system,
+                &mut grid.pressure,
+                &grid.fluid_cells,
+                params.sor_iterations,
+                params.over_relaxation,
+            );
+            let b = grid
+                .fluid_cells
+                .iter()
+                .map(|&c| system.rhs[c as usize].abs())
+                .fold(0.0, f32::max);
+            let r = system.residual_max(&grid.pressure, &grid.fluid_cells);
+            (params.sor_iterations, if b > 0.0 { r / b } else { 0.0 })
+        }
+        PressureSolver::Pcg => {
+            let out = pcg::solve_pcg(
+                system,
+                &mut workspace.pcg,
+                &mut grid.pressure,
+                &grid.fluid_cells,
+                params.tolerance,
+                params.max_iterations,
+            );
+            (out.iterations, out.residual)
+        }
+    };
+    apply_pressure_gradient(grid);
+
+    // The divergence error left behind, in 1/s.
+    let (mut max, mut sum2) = (0.0f32, 0.0f64);
+    for &c in &grid.fluid_cells {
+        let c = c as usize;
+        if system.diag[c] == 0.0 {
+            continue;
+        }
+        let err = (grid.divergence(c) - drift_target(grid, c, drift)).abs() * grid.inv_cell_size;
+        max = max.max(err);
+        sum2 += (err as f64).powi(2);
+    }
+    let count = grid.fluid_cells.len().max(1) as f64;
+    ProjectionStats {
+        iterations,
+        residual,
+        div_max: max,
+        div_rms: (sum2 / count).sqrt() as f32,
+    }
+}
+
+/// `u −= ∇p` on every face between a fluid cell and a non-solid neighbour.
+fn apply_pressure_gradient(grid: &mut MacGrid) {
+    let nx = grid.nx;
+    for k in 0..grid.fluid_cells.len() {
+        let c = grid.fluid_cells[k] as usize;
+        let p = grid.pressure[c];
+        let t = &grid.cell_type;
+        if t[c - 1] != CellType::Solid {
+            grid.u[c] -= p - grid.pressure[c - 1];
+        }
+        if t[c + 1] == CellType::Air {
+            grid.u[c + 1] += p;
+        }
+        if t[c - nx] != CellType::Solid {
+            grid.v[c] -= p - grid.pressure[c - nx];
+        }
+        if t[c + nx] == CellType::Air {
+            grid.v[c + nx] += p;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec2;
+
+    /// A box of fluid cells with a random-ish velocity field, open at the top.
+    fn messy_grid() -> MacGrid {
+        let mut grid = MacGrid::new(24, 20, 0.05);
+        let positions: Vec<Vec2> = (1..23)
+            .flat_map(|i| {
+                (1..14).map(move |j| Vec2::new((i as f32 + 0.5) * 0.05, (j as f32 + 0.5) * 0.05))
+            })
+            .collect();
+        super::super::transfer::classify_cells(&mut grid, &positions);
+        for c in 0..grid.len() {
+            grid.u[c] = ((c * 7919 % 113) as f32 / 113.0 - 0.5) * 2.0;
+            grid.v[c] = ((c * 104_729 % 97) as f32 / 97.0 - 0.5) * 2.0;
+        }
+        grid.enforce_solid_velocities();
+        grid
+    }
+
+    fn max_div(grid: &MacGrid) -> f32 {
+        grid.fluid_cells
+            .iter()
+            .map(|&c| grid.divergence(c as usize).abs())
+            .fold(0.0, f32::max)
+    }
+
+    #[test]
+    fn projection_leaves_divergence_below_the_solver_tolerance() {
+        for (solver, iterations, tolerance) in [
+            (PressureSolver::Pcg, 200, 1e-4),
+            (PressureSolver::Sor, 2000, 1e-3),
+        ] {
+            let mut grid = messy_grid();
+            let before = max_div(&grid);
+            let params = FluidParams {
+                solver,
+                sor_iterations: iterations,
+                tolerance,
+                drift_compensation: false,
+                ..Default::default()
+            };
+            let stats = project(
+                &mut grid,
+                &mut PressureWorkspace::default(),
+                &params,
+                1.0 / 60.0,
+            );
+            let after = max_div(&grid);
+            assert!(
+                after <= tolerance * before * 1.01,
+                "{solver:?}: {after} vs {before}"
+            );
+            assert!(
+                stats.residual <= tolerance,
+                "{solver:?} residual {}",
+                stats.residual
+            );
+            assert!((stats.div_max - after * grid.inv_cell_size).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn pcg_needs_far_fewer_iterations_than_sor_for_the_same_residual() {
+        let mut grid = messy_grid();
+        let params = FluidParams {
+            tolerance: 1e-4,
+            drift_compensation: false,
+            ..Default::default()
+        };
+        let pcg = project(
+            &mut grid,
+            &mut PressureWorkspace::default(),
+            &params,
+            1.0 / 60.0,
+        );
+        let mut grid = messy_grid();
+        let sor = FluidParams {
+            solver: PressureSolver::Sor,
+            sor_iterations: pcg.iterations,
+            ..params
+        };
+        let sor = project(
+            &mut grid,
+            &mut PressureWorkspace::default(),
+            &sor,
+            1.0 / 60.0,
+        );
+        assert!(pcg.iterations < 60, "PCG took {}", pcg.iterations);
+        assert!(
+            sor.residual > 10.0 * pcg.residual,
+            "SOR {} vs PCG {}",
+            sor.residual,
+            pcg.residual
+        );
+    }
+}

@@ -1,0 +1,230 @@
+//! Conjugate gradient with a modified incomplete Cholesky preconditioner, MIC(0).
+//!
+//! Bridson, *Fluid Simulation for Computer Graphics* (2nd ed., §5.4): the Poisson matrix is
+//! symmetric positive definite on any fluid region that touches air, so CG converges, and MIC(0)
+//! with tuning constant τ = 0.97 and safety σ = 0.25 cuts the iteration count to roughly the
+//! square root of plain CG's. The solve is warm-started from the previous step's pressure and
+//! stops when the largest residual falls below `tolerance × max|b|`.
+//!
+//! All vectors are full-grid arrays kept at zero outside the fluid, so the stencils need no
+//! branches; only fluid cells are visited.
+
+use super::PressureSystem;
+
+const TUNING: f32 = 0.97;
+const SAFETY: f32 = 0.25;
+
+/// Scratch vectors of the solve, reused between steps.
+#[derive(Clone, Debug, Default)]
+pub struct PcgBuffers {
+    precon: Vec<f32>,
+    residual: Vec<f32>,
+    aux: Vec<f32>,
+    search: Vec<f32>,
+}
+
+/// How a PCG solve ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PcgOutcome {
+    /// Iterations taken (0 if the warm start was already good enough).
+    pub iterations: u32,
+    /// Final residual relative to the right-hand side, max norm.
+    pub residual: f32,
+}
+
+fn max_abs(x: &[f32], cells: &[u32]) -> f32 {
+    cells
+        .iter()
+        .map(|&c| x[c as usize].abs())
+        .fold(0.0, f32::max)
+}
+
+fn dot(a: &[f32], b: &[f32], cells: &[u32]) -> f64 {
+    cells
+        .iter()
+        .map(|&c| a[c as usize] as f64 * b[c as usize] as f64)
+        .sum()
+}
+
+/// Solves `A·p = b` for the fluid cells, starting from the values already in `pressure`.
+pub fn solve_pcg(
+    system: &PressureSystem,
+    buffers: &mut PcgBuffers,
+    pressure: &mut [f32],
+    fluid_cells: &[u32],
+    tolerance: f32,
+    max_iterations: u32,
+) -> PcgOutcome {
+    let n = pressure.len();
+    for v in [
+        &mut buffers.precon,
+        &mut buffers.residual,
+        &mut buffers.aux,
+        &mut buffers.search,
+    ] {
+        v.clear();
+        v.resize(n, 0.0);
+    }
+    let b_max = max_abs(&system.rhs, fluid_cells);
+    if b_max < 1e-12 {
+        for &c in fluid_cells {
+            pressure[c as usize] = 0.0;
+        }
+        return PcgOutcome {
+            iterations: 0,
+            residual: 0.0,
+        };
+    }
+    let goal = tolerance * b_max;
+    let PcgBuffers {
+        precon,
+        residual: r,
+        aux: z,
+        search: s,
+    } = buffers;
+
+    for &c in fluid_cells {
+        let c = c as usize;
+        r[c] = system.rhs[c] - system.apply(pressure, c);
+    }
+    let mut r_max = max_abs(r, fluid_cells);
+    if r_max <= goal {
+        return PcgOutcome {
+            iterations: 0,
+            residual: r_max / b_max,
+        };
+    }
+    build_preconditioner(system, fluid_cells, precon);
+    apply_preconditioner(system, fluid_cells, precon, r, z);
+    for &c in fluid_cells {
+        s[c as usize] = z[c as usize];
+    }
+    let mut sigma = dot(z, r, fluid_cells);
+    let mut iterations = 0;
+    while iterations < max_iterations {
+        iterations += 1;
+        // z ← A·s
+        for &c in fluid_cells {
+            let c = c as usize;
+            z[c] = system.apply(s, c);
+        }
+        let sz = dot(s, z, fluid_cells);
+        if sz <= 0.0 {
+            break;
+        }
+        let alpha = (sigma / sz) as f32;
+        for &c in fluid_cells {
+            let c = c as usize;
+            pressure[c] += alpha * s[c];
+            r[c] -= alpha * z[c];
+        }
+        r_max = max_abs(r, fluid_cells);
+        if r_max <= goal {
+            break;
+        }
+        apply_preconditioner(system, fluid_cells, precon, r, z);
+        let sigma_new = dot(z, r, fluid_cells);
+        let beta = (sigma_new / sigma) as f32;
+        for &c in fluid_cells {
+            let c = c as usize;
+            s[c] = z[c] + beta * s[c];
+        }
+        sigma = sigma_new;
+    }
+    PcgOutcome {
+        iterations,
+        residual: r_max / b_max,
+    }
+}
+
+/// MIC(0) factor: `precon[c] = 1/√e_c`, zero outside the fluid.
+fn build_preconditioner(system: &PressureSystem, fluid_cells: &[u32], precon: &mut [f32]) {
+    let nx = system.nx;
+    let fluid = |c: usize| system.diag[c] > 0.0;
+    for &c in fluid_cells {
+        let c = c as usize;
+        let diag = system.diag[c];
+        if diag == 0.0 {
+            continue;
+        }
+        // Off-diagonals are −1 between fluid cells, so (A⁺·precon)² is precon².
+        let left = if fluid(c - 1) { precon[c - 1] } else { 0.0 };
+        let below = if fluid(c - nx) { precon[c - nx] } else { 0.0 };
+        let left_up = if fluid(c - 1 + nx) { left * left } else { 0.0 };
+        let below_right = if fluid(c - nx + 1) {
+            below * below
+        } else {
+            0.0
+        };
+        let mut e = diag - left * left - below * below - TUNING * (left_up + below_right);
+        if e < SAFETY * diag {
+            e = diag;
+        }
+        precon[c] = 1.0 / e.sqrt();
+    }
+}
+
+/// `z ← M⁻¹·r` by a forward then a backward triangular solve, in place in `z`.
+fn apply_preconditioner(
+    system: &PressureSystem,
+    fluid_cells: &[u32],
+    precon: &[f32],
+    r: &[f32],
+    z: &mut [f32],
+) {
+    let nx = system.nx;
+    // `precon` and `z` are zero outside the fluid, so non-fluid neighbours drop out.
+    for &c in fluid_cells {
+        let c = c as usize;
+        let t = r[c] + precon[c - 1] * z[c - 1] + precon[c - nx] * z[c - nx];
+        z[c] = t * precon[c];
+    }
+    for &c in fluid_cells.iter().rev() {
+        let c = c as usize;
+        let t = z[c] + precon[c] * (z[c + 1] + z[c + nx]);
+        z[c] = t * precon[c];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 1D Poisson problem `−p'' = 1` on 5 unknowns with p = 0 beyond both ends, embedded in a
+    /// 7×3 grid: its exact solution is `p_k = k(6 − k)/2`.
+    #[test]
+    fn pcg_solves_a_small_known_system_exactly() {
+        let nx = 7;
+        let n = nx * 3;
+        let mut system = PressureSystem {
+            nx,
+            diag: vec![0.0; n],
+            rhs: vec![0.0; n],
+        };
+        let cells: Vec<u32> = (1..6).map(|i| (i + nx) as u32).collect();
+        for &c in &cells {
+            system.diag[c as usize] = 2.0;
+            system.rhs[c as usize] = 1.0;
+        }
+        let mut p = vec![0.0; n];
+        let out = solve_pcg(
+            &system,
+            &mut PcgBuffers::default(),
+            &mut p,
+            &cells,
+            1e-6,
+            50,
+        );
+        for k in 1..6 {
+            let exact = (k * (6 - k)) as f32 / 2.0;
+            assert!(
+                (p[k + nx] - exact).abs() < 1e-4,
+                "p[{k}] = {} vs {exact}",
+                p[k + nx]
+            );
+        }
+        // A tridiagonal system: incomplete Cholesky is exact, so one iteration suffices.
+        assert!(out.iterations <= 2, "took {} iterations", out.iterations);
+        assert!(out.residual < 1e-6);
+    }
+}

@@ -1,0 +1,182 @@
+//! A whole simulation in one value, for headless runs and the core's tests.
+//!
+//! [`Simulation::step`] reads as the recipe: plan sub-steps from the CFL rule, then run the seven
+//! stages of [`super::step`] per sub-step, then measure. The sandbox runs the same stage functions
+//! as ECS systems in the same order.
+
+use super::{
+    FluidParams, FluidState, Obstacle, ProjectionStats, Scene, SceneKind, Slosh, StageTimes,
+    StepDiagnostics, cfl, diagnostics, step,
+};
+use glam::{Mat2, Vec2};
+use std::time::Instant;
+
+/// Particles, obstacles, grid and settings of one running simulation.
+#[derive(Clone, Debug)]
+pub struct Simulation {
+    /// Solver settings; may be changed between steps.
+    pub params: FluidParams,
+    /// Grid and scratch.
+    pub state: FluidState,
+    /// Particle positions, m.
+    pub positions: Vec<Vec2>,
+    /// Particle velocities, m/s.
+    pub velocities: Vec<Vec2>,
+    /// Particle affine velocity (APIC), columns `∇u`, `∇v`.
+    pub affine: Vec<Mat2>,
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Gravity before any tilt.
+    pub base_gravity: Vec2,
+    /// Tilting gravity, if on.
+    pub slosh: Option<Slosh>,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// The last step's measurements.
+    pub diagnostics: StepDiagnostics,
+    /// Which scene this came from.
+    pub scene: SceneKind,
+    /// The scene's time step, s.
+    pub dt: f32,
+}
+
+impl Simulation {
+    /// Sets up a scene with particles at rest.
+    pub fn new(scene: Scene) -> Self {
+        let n = scene.positions.len();
+        let state = FluidState::new(scene.cells, scene.cell_size, scene.particle_radius);
+        let mut sim = Self {
+            base_gravity: scene.params.gravity,
+            params: scene.params,
+            state,
+            velocities: vec![Vec2::ZERO; n],
+            affine: vec![Mat2::ZERO; n],
+            positions: scene.positions,
+            obstacles: scene.obstacles,
+            slosh: scene.slosh,
+            time: 0.0,
+            steps: 0,
+            diagnostics: StepDiagnostics::default(),
+            scene: scene.kind,
+            dt: scene.dt,
+        };
+        step::update_density(&mut sim.state, &sim.positions);
+        sim.diagnostics = sim.measure();
+        sim
+    }
+
+    /// Gravity at the current time (tilted when sloshing).
+    pub fn gravity(&self) -> Vec2 {
+        match &self.slosh {
+            Some(s) => s.gravity(self.base_gravity, self.time),
+            None => self.base_gravity,
+        }
+    }
+
+    /// Advances by `dt` seconds, in as many sub-steps as the CFL rule asks.
+    pub fn step(&mut self, dt: f32) -> &StepDiagnostics {
+        let start = Instant::now();
+        let gravity = self.gravity();
+        self.params.gravity = gravity;
+        let speed = step::max_speed(&self.velocities, &self.obstacles, gravity, dt);
+        let h = self.state.grid.cell_size;
+        let n = cfl::substeps(speed, dt, h, self.params.max_cfl, self.params.max_substeps);
+        let sub_dt = dt / n as f32;
+        let mut times = StageTimes::default();
+        let mut iterations = 0;
+        let mut last = ProjectionStats::default();
+        for _ in 0..n {
+            last = self.substep(sub_dt, &mut times);
+            iterations += last.iterations;
+        }
+        self.time += dt as f64;
+        self.steps += 1;
+        let t = Instant::now();
+        let mut d = self.measure();
+        times.diagnose = ms(t);
+        d.solver_iterations = iterations;
+        d.solver_residual = last.residual;
+        d.div_max = last.div_max;
+        d.div_rms = last.div_rms;
+        d.substeps = n;
+        d.stages = times;
+        d.step_ms = ms(start);
+        self.diagnostics = d;
+        &self.diagnostics
+    }
+
+    /// The seven stages once.
+    fn substep(&mut self, dt: f32, times: &mut StageTimes) -> ProjectionStats {
+        let params = &self.params;
+        let state = &mut self.state;
+        let (pos, vel, aff) = (
+            &mut self.positions[..],
+            &mut self.velocities[..],
+            &mut self.affine[..],
+        );
+        let t = Instant::now();
+        step::integrate(state, pos, vel, &mut self.obstacles, params, dt);
+        times.integrate += ms(t);
+        let t = Instant::now();
+        step::separate(state, pos, params);
+        times.separate += ms(t);
+        let t = Instant::now();
+        step::collide(state, pos, vel, &self.obstacles, params, dt);
+        times.collide += ms(t);
+        let t = Instant::now();
+        step::to_grid(state, pos, vel, aff, params);
+        times.to_grid += ms(t);
+        let t = Instant::now();
+        step::update_density(state, pos);
+        times.density += ms(t);
+        let t = Instant::now();
+        let stats = step::project(state, params, dt);
+        times.project += ms(t);
+        let t = Instant::now();
+        step::to_particles(state, pos, vel, aff, params);
+        times.to_particles += ms(t);
+        stats
+    }
+
+    /// Measures the current state (without solver figures or timings).
+    pub fn measure(&self) -> StepDiagnostics {
+        let rest_volume = self.positions.len() as f32 * self.state.particle_area();
+        let mut d = diagnostics::measure(
+            &self.state.grid,
+            &self.positions,
+            &self.velocities,
+            &self.obstacles,
+            self.state.tank,
+            self.state.particle_mass(),
+            rest_volume,
+        );
+        d.step = self.steps;
+        d.t = self.time;
+        d
+    }
+
+    /// A hash of every particle's position and velocity bits: equal hashes, identical states.
+    pub fn state_hash(&self) -> u64 {
+        state_hash(&self.positions, &self.velocities)
+    }
+}
+
+/// FNV-1a over the bit patterns of positions and velocities.
+pub fn state_hash(positions: &[Vec2], velocities: &[Vec2]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for v in positions.iter().chain(velocities) {
+        for bits in [v.x.to_bits(), v.y.to_bits()] {
+            for byte in bits.to_le_bytes() {
+                h ^= byte as u64;
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+    }
+    h
+}
+
+fn ms(since: Instant) -> f32 {
+    since.elapsed().as_secs_f32() * 1000.0
+}

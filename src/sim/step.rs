@@ -1,0 +1,221 @@
+//! The FLIP step as a recipe of named stages, each a public function.
+//!
+//! The order is the seed thesis's and Müller's Ten Minute Physics #18: integrate, separate
+//! particles, collide, particles → grid, density, project, grid → particles. Each stage takes the
+//! [`FluidState`] it needs and plain particle slices, so the sandbox can run every stage as its
+//! own ECS system on component slices, while [`Simulation`](super::Simulation) runs the same
+//! functions in the same order for headless use and the core's tests.
+
+use super::{
+    FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank,
+    boundary, density, pressure, separation, transfer,
+};
+use glam::{Mat2, Vec2};
+
+/// Density of water, kg/m³ (for energies).
+pub const WATER_DENSITY: f32 = 1000.0;
+
+/// The grid and the scratch the stages reuse between steps: everything but the particles and
+/// obstacles.
+#[derive(Clone, Debug)]
+pub struct FluidState {
+    /// The MAC grid.
+    pub grid: MacGrid,
+    /// Neighbour search for particle separation.
+    pub hash: ParticleHash,
+    /// Pressure-solve buffers.
+    pub pressure: PressureWorkspace,
+    /// Particle radius, m.
+    pub particle_radius: f32,
+    /// Where particle centres may be.
+    pub tank: Tank,
+    /// The last projection's figures.
+    pub last_projection: ProjectionStats,
+    /// Positions at the start of the sub-step, kept only while the grid solve is off.
+    pub start_positions: Vec<Vec2>,
+}
+
+impl FluidState {
+    /// A state for a grid of `cells` of `cell_size` holding particles of `particle_radius`.
+    pub fn new(cells: (usize, usize), cell_size: f32, particle_radius: f32) -> Self {
+        let mut grid = MacGrid::new(cells.0, cells.1, cell_size);
+        grid.rest_density = density::rest_density(cell_size, particle_radius);
+        let tank = Tank::of_grid(&grid, particle_radius);
+        let size = Vec2::new(cells.0 as f32, cells.1 as f32) * cell_size;
+        Self {
+            hash: ParticleHash::new(size, 2.2 * particle_radius),
+            grid,
+            pressure: PressureWorkspace::default(),
+            particle_radius,
+            tank,
+            last_projection: ProjectionStats::default(),
+            start_positions: Vec::new(),
+        }
+    }
+
+    /// Mass of one particle per metre of depth, kg/m: the area it fills at rest density.
+    pub fn particle_mass(&self) -> f32 {
+        WATER_DENSITY * self.particle_area()
+    }
+
+    /// Area one particle fills at rest density, m².
+    pub fn particle_area(&self) -> f32 {
+        2.0 * 3f32.sqrt() * self.particle_radius * self.particle_radius
+    }
+}
+
+/// Largest speed of any particle or obstacle after gravity acts for `dt`, for the CFL rule.
+pub fn max_speed(velocities: &[Vec2], obstacles: &[Obstacle], gravity: Vec2, dt: f32) -> f32 {
+    let particles = velocities
+        .iter()
+        .map(|v| v.length_squared())
+        .fold(0.0f32, f32::max)
+        .sqrt();
+    let solids = obstacles
+        .iter()
+        .map(|o| o.velocity.length())
+        .fold(0.0f32, f32::max);
+    particles.max(solids) + gravity.length() * dt
+}
+
+/// Stage 1: advection with the last projected velocity, then gravity; obstacles move by their
+/// velocity.
+///
+/// Advecting *before* adding gravity matters: the velocity a particle holds here came out of the
+/// last projection and is divergence-free, whereas `v + g·dt` is not. Müller's #18 demo adds
+/// gravity first and so sinks every particle by `g·dt²` per step, which its particle separation and
+/// drift compensation then fight (still water jitters at about `g·dt`, 0.16 m/s at 60 Hz). This is
+/// Bridson's order: advect, body forces, project.
+///
+/// With the grid solve off, the start positions are kept so that [`collide`] can give particles
+/// the velocity their corrected motion implies (position-based dynamics); otherwise separation
+/// would hold them up while gravity grew their velocity without bound.
+pub fn integrate(
+    state: &mut FluidState,
+    positions: &mut [Vec2],
+    velocities: &mut [Vec2],
+    obstacles: &mut [Obstacle],
+    params: &FluidParams,
+    dt: f32,
+) {
+    let dv = params.gravity * dt;
+    state.start_positions.clear();
+    if params.fluid_solve {
+        for (p, v) in positions.iter_mut().zip(velocities.iter_mut()) {
+            *p += *v * dt;
+            *v += dv;
+        }
+    } else {
+        // No projection to stay consistent with: plain symplectic Euler.
+        state.start_positions.extend_from_slice(positions);
+        for (p, v) in positions.iter_mut().zip(velocities.iter_mut()) {
+            *v += dv;
+            *p += *v * dt;
+        }
+    }
+    boundary::advance_obstacles(obstacles, &state.grid, dt);
+}
+
+/// Stage 2: push overlapping particles apart (skipped when `collisions` is off).
+pub fn separate(state: &mut FluidState, positions: &mut [Vec2], params: &FluidParams) {
+    if params.collisions {
+        separation::separate_particles(
+            &mut state.hash,
+            positions,
+            state.particle_radius,
+            params.separation_iterations,
+        );
+    }
+}
+
+/// Stage 3: obstacles and walls on the particles, obstacles marked solid on the grid.
+pub fn collide(
+    state: &mut FluidState,
+    positions: &mut [Vec2],
+    velocities: &mut [Vec2],
+    obstacles: &[Obstacle],
+    params: &FluidParams,
+    dt: f32,
+) {
+    let stop_at_walls = !params.fluid_solve;
+    if params.collisions {
+        boundary::collide_particles(
+            positions,
+            velocities,
+            obstacles,
+            state.tank,
+            state.particle_radius,
+            stop_at_walls,
+        );
+    } else {
+        boundary::clamp_to_tank(positions, velocities, state.tank, stop_at_walls);
+    }
+    if state.start_positions.len() == positions.len() && dt > 0.0 {
+        // Corrections may only take energy out: the implied velocity is capped at the speed the
+        // particle had, or deep overlaps in a pile would be shot apart.
+        for ((v, p), p0) in velocities
+            .iter_mut()
+            .zip(positions.iter())
+            .zip(&state.start_positions)
+        {
+            let implied = (*p - *p0) / dt;
+            *v = implied.clamp_length_max(v.length());
+        }
+    }
+    boundary::mark_solids(&mut state.grid, obstacles);
+}
+
+/// Stage 4: particle velocities onto the grid, cell typing.
+pub fn to_grid(
+    state: &mut FluidState,
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    affine: &[Mat2],
+    params: &FluidParams,
+) {
+    if params.fluid_solve {
+        transfer::particles_to_grid(
+            &mut state.grid,
+            positions,
+            velocities,
+            affine,
+            params.transfer,
+        );
+    }
+}
+
+/// Stage 5: particle density on the cells (always: the diagnostics read it).
+pub fn update_density(state: &mut FluidState, positions: &[Vec2]) {
+    density::update_density(&mut state.grid, positions);
+}
+
+/// Stage 6: pressure projection.
+pub fn project(state: &mut FluidState, params: &FluidParams, dt: f32) -> ProjectionStats {
+    let stats = if params.fluid_solve {
+        pressure::project(&mut state.grid, &mut state.pressure, params, dt)
+    } else {
+        ProjectionStats::default()
+    };
+    state.last_projection = stats;
+    stats
+}
+
+/// Stage 7: grid velocities back onto the particles.
+pub fn to_particles(
+    state: &FluidState,
+    positions: &[Vec2],
+    velocities: &mut [Vec2],
+    affine: &mut [Mat2],
+    params: &FluidParams,
+) {
+    if params.fluid_solve {
+        transfer::grid_to_particles(
+            &state.grid,
+            positions,
+            velocities,
+            affine,
+            params.transfer,
+            params.flip_ratio,
+        );
+    }
+}

@@ -1,0 +1,97 @@
+//! The fixed step, not the frame rate, decides the physics.
+
+mod common;
+
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use common::*;
+use flipbox::fluid::{FluidGrid, ObstacleBody};
+use flipbox::prelude::*;
+use flipbox::sim::{SceneConfig, Simulation};
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+#[test]
+fn tank_gives_the_same_state_at_20_60_and_144_fps() {
+    // The state after k fixed steps, recorded after every frame at each frame rate.
+    let runs: Vec<BTreeMap<u64, u64>> = [20.0, 60.0, 144.0]
+        .into_iter()
+        .map(|fps| {
+            let mut app = app(SceneKind::Tank, 40, fps);
+            let mut states = BTreeMap::new();
+            while steps(&app) < 75 {
+                app.update();
+                states.insert(steps(&app), hash(&mut app));
+            }
+            states
+        })
+        .collect();
+    let common: Vec<u64> = runs[0]
+        .keys()
+        .filter(|k| runs[1].contains_key(k) && runs[2].contains_key(k))
+        .copied()
+        .collect();
+    assert!(
+        common.iter().any(|&k| k >= 60),
+        "no common step count past 60: {common:?}"
+    );
+    for k in common {
+        assert_eq!(
+            runs[1][&k], runs[0][&k],
+            "60 FPS differs from 20 FPS after {k} steps"
+        );
+        assert_eq!(
+            runs[2][&k], runs[0][&k],
+            "144 FPS differs from 20 FPS after {k} steps"
+        );
+    }
+}
+
+#[test]
+fn ecs_pipeline_reproduces_the_core_bit_for_bit() {
+    let mut app = app(SceneKind::DamBreak, 32, 60.0);
+    run_steps(&mut app, 45, 1000);
+    let scene = SceneConfig {
+        kind: SceneKind::DamBreak,
+        resolution: Some(32),
+        ..Default::default()
+    }
+    .build()
+    .unwrap();
+    let mut sim = Simulation::new(scene);
+    for _ in 0..45 {
+        sim.step(1.0 / 60.0);
+    }
+    assert_eq!(hash(&mut app), sim.state_hash());
+    assert_eq!(last(&app).front_x, sim.diagnostics.front_x);
+}
+
+#[test]
+fn five_fps_catches_up_and_one_second_frames_slow_down_gracefully() {
+    let mut app = app(SceneKind::Tank, 40, 5.0);
+    for frame in 1..=10u64 {
+        app.update();
+        // 200 ms frames: 12 fixed steps each (1/60 s is not exact in nanoseconds, so the
+        // accumulator may carry one to the next frame); simulated time keeps up with real time.
+        let n = steps(&app);
+        assert!(
+            n + 1 >= 12 * frame && n <= 12 * frame,
+            "{n} steps after {frame} frames"
+        );
+    }
+    // One-second frames exceed the virtual clock's cap (250 ms): at most 15 steps a frame, so a
+    // slow machine slows the simulation down instead of spiralling.
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs(1)));
+    for _ in 0..5 {
+        let before = steps(&app);
+        app.update();
+        let ran = steps(&app) - before;
+        assert!((1..=15).contains(&ran), "{ran} steps in one frame");
+        let d = last(&app);
+        assert!(!d.has_nan() && d.leaks == 0 && d.max_speed < 20.0, "{d:?}");
+    }
+    let world = app.world_mut();
+    let o = world.query::<&ObstacleBody>().single(world).unwrap().0;
+    let tank = world.resource::<FluidGrid>().0.tank;
+    assert!(o.position.is_finite() && tank.contains(o.position));
+}
