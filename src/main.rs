@@ -1,7 +1,7 @@
 //! `flipbox`: the sandbox window, or a headless subcommand.
 
 use clap::Parser;
-use flipbox::cli::{Cli, Command, run};
+use flipbox::cli::{Cli, Command, bench, run};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -10,6 +10,16 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => match run::execute(&args) {
             Ok(summary) => {
                 println!("{}", summary.report());
+                ExitCode::SUCCESS
+            }
+            Err(message) => {
+                eprintln!("error: {message}");
+                ExitCode::from(2)
+            }
+        },
+        Some(Command::Bench(args)) => match bench::execute(&args) {
+            Ok(summary) => {
+                println!("{summary}");
                 ExitCode::SUCCESS
             }
             Err(message) => {

@@ -30,14 +30,18 @@ struct ScreenshotPlan {
 /// Opens the sandbox on `scene`; with `screenshot`, renders `frames` frames, saves a PNG and exits.
 pub fn run(scene: SceneKind, screenshot: Option<PathBuf>, frames: u32) {
     let mut app = App::new();
-    app.add_plugins(DefaultPlugins.set(WindowPlugin {
-        primary_window: Some(Window {
-            title: "flipbox — FLIP water sandbox".into(),
-            resolution: WindowResolution::new(1600, 900),
-            ..default()
-        }),
-        ..default()
-    }))
+    app.add_plugins(
+        DefaultPlugins
+            .set(crate::fluid::task_pool_plugin())
+            .set(WindowPlugin {
+                primary_window: Some(Window {
+                    title: "flipbox — FLIP water sandbox".into(),
+                    resolution: WindowResolution::new(1600, 900),
+                    ..default()
+                }),
+                ..default()
+            }),
+    )
     .add_plugins(SandboxPlugin)
     .insert_resource(SceneSettings {
         scene,

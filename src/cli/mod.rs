@@ -1,5 +1,6 @@
 //! The command line: no subcommand opens the sandbox; `run` simulates headless.
 
+pub mod bench;
 pub mod run;
 
 use crate::sim::{SceneKind, SloshMode};
@@ -29,6 +30,8 @@ pub struct Cli {
 pub enum Command {
     /// Run a scene headless and report (and optionally log) its diagnostics.
     Run(run::RunArgs),
+    /// Benchmark speed against accuracy and write CSVs and charts.
+    Bench(bench::BenchArgs),
 }
 
 /// Pressure solver choice on the command line.

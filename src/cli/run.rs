@@ -136,11 +136,14 @@ pub fn headless_app(
     dt: f64,
 ) -> App {
     let mut app = App::new();
-    app.add_plugins((MinimalPlugins, FluidPlugin::default()))
-        .insert_resource(Time::<Fixed>::from_seconds(dt))
-        .insert_resource(fluid)
-        .insert_resource(scene)
-        .insert_resource(slosh);
+    app.add_plugins((
+        MinimalPlugins.set(crate::fluid::task_pool_plugin()),
+        FluidPlugin::default(),
+    ))
+    .insert_resource(Time::<Fixed>::from_seconds(dt))
+    .insert_resource(fluid)
+    .insert_resource(scene)
+    .insert_resource(slosh);
     app.finish();
     app.cleanup();
     app
@@ -207,7 +210,8 @@ impl RunSummary {
             "{} steps, {:.2} s simulated in {:.2} s wall\n\
              particles {}  mean {:.3} ms/step  volume ratio {:.4}..{:.4}  mean div RMS {:.3e} 1/s\n\
              final: KE {:.3} J/m  RMS speed {:.3e} m/s  max speed {:.3} m/s  front {:.3} m  surface L/R {:.3}/{:.3} m\n\
-             max leaks {}  NaN {}",
+             max leaks {}  NaN {}\n\
+             mean ms per stage: {}",
             self.history.len(),
             last.t,
             self.wall.as_secs_f32(),
@@ -223,7 +227,26 @@ impl RunSummary {
             last.surface_left,
             last.surface_right,
             leaks,
-            if nan { "yes" } else { "no" }
+            if nan { "yes" } else { "no" },
+            stage_means(&self.history)
         )
     }
+}
+
+/// "name 1.23, …" of the mean time per stage.
+fn stage_means(history: &[StepDiagnostics]) -> String {
+    let n = history.len().max(1) as f32;
+    let mut sums = [0.0f32; 9];
+    for d in history {
+        for (s, (_, v)) in sums.iter_mut().zip(d.stages.entries()) {
+            *s += v / n;
+        }
+    }
+    crate::sim::StageTimes::default()
+        .entries()
+        .iter()
+        .zip(sums)
+        .map(|((name, _), v)| format!("{name} {v:.2}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! FixedUpdate:   FluidSystems::ApplyInput → Prepare → Step → Diagnose
-//! FluidSubstep:  FluidSubstepSystems::Integrate → Separate → Collide → ToGrid
+//! FluidSubstep:  FluidSubstepSystems::Integrate → Sort → Separate → Collide → ToGrid
 //!                → Density → Project → ToParticles          (run n times by Step, n from CFL)
 //! ```
 //!
@@ -30,6 +30,7 @@ pub use scene::{FluidGrid, SimClock, reload_scene};
 pub use settings::{FluidMessages, FluidSettings, SceneSettings, SloshSettings, StepControl};
 pub use stages::{ActiveParams, SubstepPlan, particle_slices};
 
+use bevy::app::TaskPoolThreadAssignmentPolicy;
 use bevy::ecs::schedule::ScheduleLabel;
 use bevy::prelude::*;
 
@@ -51,6 +52,8 @@ pub enum FluidSystems {
 pub enum FluidSubstepSystems {
     /// Advection and gravity.
     Integrate,
+    /// Reorder particles into cell order (and build the neighbour hash).
+    Sort,
     /// Particle separation.
     Separate,
     /// Walls and obstacles.
@@ -118,6 +121,7 @@ impl Plugin for FluidPlugin {
                 FluidSubstep,
                 (
                     FluidSubstepSystems::Integrate,
+                    FluidSubstepSystems::Sort,
                     FluidSubstepSystems::Separate,
                     FluidSubstepSystems::Collide,
                     FluidSubstepSystems::ToGrid,
@@ -131,6 +135,28 @@ impl Plugin for FluidPlugin {
         input::plugin(app);
         stages::plugin(app);
         diagnostics::plugin(app);
+    }
+}
+
+/// Bevy's task pools with the compute pool on every core.
+///
+/// Bevy's default keeps a quarter of the threads each for I/O and async compute, which on a
+/// two-core machine leaves the compute pool a single thread and the stages no parallelism. The
+/// simulation is this app's only heavy work, so compute gets all cores.
+pub fn task_pool_plugin() -> TaskPoolPlugin {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let options = TaskPoolOptions {
+        compute: TaskPoolThreadAssignmentPolicy {
+            min_threads: cores,
+            max_threads: cores,
+            percent: 1.0,
+            on_thread_spawn: None,
+            on_thread_destroy: None,
+        },
+        ..default()
+    };
+    TaskPoolPlugin {
+        task_pool_options: options,
     }
 }
 

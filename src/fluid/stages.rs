@@ -4,8 +4,10 @@ use super::{
     AffineVelocity, FluidGrid, FluidMessages, FluidSettings, FluidSubstep, FluidSubstepSystems,
     FluidSystems, ObstacleBody, Particle, Position, SimClock, SloshSettings, Velocity,
 };
+use crate::sim::parallel::{Executor, Job};
 use crate::sim::{self, FluidParams, StageTimes, cfl, step};
 use bevy::prelude::*;
+use bevy::tasks::{ComputeTaskPool, TaskPool};
 use bytemuck::TransparentWrapper;
 use std::time::Instant;
 
@@ -21,6 +23,7 @@ pub(super) fn plugin(app: &mut App) {
         FluidSubstep,
         integrate.in_set(FluidSubstepSystems::Integrate),
     )
+    .add_systems(FluidSubstep, sort.in_set(FluidSubstepSystems::Sort))
     .add_systems(FluidSubstep, separate.in_set(FluidSubstepSystems::Separate))
     .add_systems(FluidSubstep, collide.in_set(FluidSubstepSystems::Collide))
     .add_systems(FluidSubstep, to_grid.in_set(FluidSubstepSystems::ToGrid))
@@ -159,6 +162,31 @@ fn run_substeps(world: &mut World) {
     }
 }
 
+/// Runs the core's jobs on Bevy's compute task pool (the calling thread helps).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TaskPoolExecutor;
+
+impl Executor for TaskPoolExecutor {
+    fn run<'a>(&self, jobs: Vec<Job<'a>>) {
+        if jobs.len() <= 1 {
+            jobs.into_iter().for_each(|job| job());
+            return;
+        }
+        ComputeTaskPool::get_or_init(TaskPool::default).scope(|s| {
+            for job in jobs {
+                s.spawn(async move { job() });
+            }
+        });
+    }
+
+    fn threads(&self) -> usize {
+        // The calling thread helps run a scope's jobs.
+        ComputeTaskPool::get_or_init(TaskPool::default)
+            .thread_num()
+            .max(1)
+    }
+}
+
 fn ms(since: Instant) -> f32 {
     since.elapsed().as_secs_f32() * 1000.0
 }
@@ -174,12 +202,26 @@ fn integrate(
     let mut solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
     let dt = plan.dt;
     particle_slices(&mut particles, |p, v, _| {
-        step::integrate(&mut grid.0, p, v, &mut solids, &active.0, dt)
+        step::integrate(
+            &mut grid.0,
+            p,
+            v,
+            &mut solids,
+            &active.0,
+            dt,
+            &TaskPoolExecutor,
+        )
     });
     for (mut body, moved) in obstacle_slice(&mut obstacles).into_iter().zip(solids) {
         body.0 = moved;
     }
     plan.times.integrate += ms(t);
+}
+
+fn sort(mut grid: ResMut<FluidGrid>, mut particles: ParticleQuery, mut plan: ResMut<SubstepPlan>) {
+    let t = Instant::now();
+    particle_slices(&mut particles, |p, v, a| step::sort(&mut grid.0, p, v, a));
+    plan.times.sort += ms(t);
 }
 
 fn separate(
@@ -190,7 +232,7 @@ fn separate(
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, _, _| {
-        step::separate(&mut grid.0, p, &active.0)
+        step::separate(&mut grid.0, p, &active.0, &TaskPoolExecutor)
     });
     plan.times.separate += ms(t);
 }
@@ -206,7 +248,7 @@ fn collide(
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
     let dt = plan.dt;
     particle_slices(&mut particles, |p, v, _| {
-        step::collide(&mut grid.0, p, v, &solids, &active.0, dt)
+        step::collide(&mut grid.0, p, v, &solids, &active.0, dt, &TaskPoolExecutor)
     });
     plan.times.collide += ms(t);
 }
@@ -219,7 +261,7 @@ fn to_grid(
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
-        step::to_grid(&mut grid.0, p, v, a, &active.0)
+        step::to_grid(&mut grid.0, p, v, a, &active.0, &TaskPoolExecutor)
     });
     plan.times.to_grid += ms(t);
 }
@@ -231,7 +273,7 @@ fn density(
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, _, _| {
-        step::update_density(&mut grid.0, p)
+        step::update_density(&mut grid.0, p, &TaskPoolExecutor)
     });
     plan.times.density += ms(t);
 }
@@ -252,7 +294,7 @@ fn to_particles(
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
-        step::to_particles(&grid.0, p, v, a, &active.0)
+        step::to_particles(&grid.0, p, v, a, &active.0, &TaskPoolExecutor)
     });
     plan.times.to_particles += ms(t);
 }

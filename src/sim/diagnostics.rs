@@ -13,6 +13,8 @@ use glam::Vec2;
 pub struct StageTimes {
     /// Gravity and advection.
     pub integrate: f32,
+    /// Reordering particles into cell order.
+    pub sort: f32,
     /// Particle separation.
     pub separate: f32,
     /// Obstacle and wall collisions, solid marking.
@@ -31,9 +33,10 @@ pub struct StageTimes {
 
 impl StageTimes {
     /// Names and values in step order.
-    pub fn entries(&self) -> [(&'static str, f32); 8] {
+    pub fn entries(&self) -> [(&'static str, f32); 9] {
         [
             ("integrate", self.integrate),
+            ("sort", self.sort),
             ("separate", self.separate),
             ("collide", self.collide),
             ("to_grid", self.to_grid),

@@ -235,7 +235,9 @@ impl MacGrid {
     ) -> ([usize; 4], [f32; 4], [Vec2; 4]) {
         let f = p * self.inv_cell_size - offset;
         let max = Vec2::new((self.nx - 2) as f32, (self.ny - 2) as f32);
-        let base = f.floor().clamp(Vec2::ZERO, max);
+        // Truncation is `floor` for the non-negative coordinates inside the grid, and unlike
+        // `f32::floor` it needs no libm call on baseline x86-64 (no SSE4.1 rounding).
+        let base = Vec2::new(f.x.max(0.0) as i32 as f32, f.y.max(0.0) as i32 as f32).min(max);
         let t = (f - base).clamp(Vec2::ZERO, Vec2::ONE);
         let c = base.x as usize + base.y as usize * self.nx;
         let (sx, sy) = (1.0 - t.x, 1.0 - t.y);

@@ -5,8 +5,9 @@
 //! the CLI and tests drive it directly.
 //!
 //! One step ([`step`]), after Zhu & Bridson 2005 and Müller's Ten Minute Physics #18:
-//! 1. [`step::integrate`]: gravity (a vector: sloshing tilts it) and advection;
-//! 2. [`step::separate`]: push overlapping particles apart ([`separation`]);
+//! 1. [`step::integrate`]: advection, then gravity (a vector: sloshing tilts it);
+//! 2. [`step::sort`] then [`step::separate`]: reorder particles by cell, push overlapping ones
+//!    apart ([`separation`]);
 //! 3. [`step::collide`]: walls and obstacles, obstacles marked solid ([`boundary`]);
 //! 4. [`step::to_grid`]: splat velocities onto the MAC faces, type cells ([`transfer`]);
 //! 5. [`step::update_density`]: particles per cell for drift compensation ([`density`]);
@@ -14,7 +15,8 @@
 //! 7. [`step::to_particles`]: PIC/FLIP blend or APIC back to the particles ([`transfer`]).
 //!
 //! [`cfl`] decides the sub-steps, [`diagnostics`] measures every step, [`scene`] builds the
-//! set-ups, and [`Simulation`] ties it together for headless use.
+//! set-ups, [`parallel`] cuts stages into jobs for any thread pool, and [`Simulation`] ties it
+//! together for headless use.
 //!
 //! # Accuracy
 //! - Faces between two air cells are not extrapolated; the grid-to-particle step renormalises
@@ -35,11 +37,13 @@ pub mod density;
 pub mod diagnostics;
 pub mod emitter;
 pub mod grid;
+pub mod parallel;
 pub mod params;
 pub mod pressure;
 pub mod scene;
 pub mod separation;
 pub mod simulation;
+pub mod stability;
 pub mod step;
 pub mod transfer;
 

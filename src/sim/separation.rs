@@ -1,12 +1,19 @@
-//! Particle separation: pushing overlapping particles apart.
+//! Particle separation: pushing overlapping particles apart, and the particle sort it rests on.
 //!
 //! FLIP particles drift into clumps and leave gaps, which the grid cannot see below its
 //! resolution. Müller's Ten Minute Physics #18 (`pushParticlesApart`) fixes this with a few
 //! Gauss–Seidel passes that move every pair closer than one particle diameter apart by half the
 //! overlap each. The neighbour search is a uniform hash grid of cell size 2.2·r built by counting
-//! sort, so it allocates nothing after the first step and visits particles in cell order.
+//! sort.
+//!
+//! Every sub-step the particles are *reordered* into hash-cell order ([`sort_particles`]):
+//! neighbours then sit next to each other in memory, and each band of hash rows is one contiguous
+//! range of particles. That makes the later stages cache-friendly and lets separation run bands
+//! in parallel: a particle only touches particles one hash row away, so bands at least two rows
+//! high that are not adjacent never share a particle (even bands first, then odd ones).
 
-use glam::Vec2;
+use super::parallel::{Executor, Job};
+use glam::{Mat2, Vec2};
 
 /// A uniform grid over the tank whose cells list the particles inside them (counting sort).
 #[derive(Clone, Debug, Default)]
@@ -19,8 +26,13 @@ pub struct ParticleHash {
     cell_start: Vec<u32>,
     /// Particle indices, grouped by cell.
     sorted: Vec<u32>,
-    /// The hash cell of each particle (scratch).
+    /// The hash cell of each particle when the hash was built.
     cell_of: Vec<u32>,
+    /// Whether the particles have been reordered so that `sorted` is the identity.
+    ordered: bool,
+    scratch_vec: Vec<Vec2>,
+    scratch_mat: Vec<Mat2>,
+    scratch_cell: Vec<u32>,
 }
 
 impl ParticleHash {
@@ -34,8 +46,7 @@ impl ParticleHash {
             nx,
             ny,
             cell_start: vec![0; nx * ny + 1],
-            sorted: Vec::new(),
-            cell_of: Vec::new(),
+            ..Default::default()
         }
     }
 
@@ -55,6 +66,7 @@ impl ParticleHash {
     /// the buffers have grown to the particle count.
     pub fn build(&mut self, positions: &[Vec2]) {
         let n = positions.len();
+        self.ordered = false;
         self.cell_start.fill(0);
         self.cell_of.resize(n, 0);
         self.sorted.resize(n, 0);
@@ -77,15 +89,15 @@ impl ParticleHash {
         }
     }
 
-    /// Particle indices grouped by hash cell, in cell order: a cache-friendly particle order.
+    /// Particle indices grouped by hash cell, in cell order.
     pub fn sorted_indices(&self) -> &[u32] {
         &self.sorted
     }
 
-    /// Calls `f(j)` for every particle `j` in the 3×3 hash cells around `p`.
+    /// Calls `f(j)` for every particle `j` in the 3×3 hash cells around cell `cell`.
     #[inline]
-    pub fn for_each_near(&self, p: Vec2, mut f: impl FnMut(usize)) {
-        let (ci, cj) = self.cell_coords(p);
+    fn for_each_near_cell(&self, cell: usize, mut f: impl FnMut(usize)) {
+        let (ci, cj) = (cell % self.nx, cell / self.nx);
         for j in cj.saturating_sub(1)..(cj + 2).min(self.ny) {
             let row = j * self.nx;
             let lo = self.cell_start[row + ci.saturating_sub(1)] as usize;
@@ -95,54 +107,188 @@ impl ParticleHash {
             }
         }
     }
+
+    /// Calls `f(j)` for every particle `j` in the 3×3 hash cells around `p`.
+    #[inline]
+    pub fn for_each_near(&self, p: Vec2, f: impl FnMut(usize)) {
+        let (i, j) = self.cell_coords(p);
+        self.for_each_near_cell(i + j * self.nx, f);
+    }
+
+    /// First particle (in sorted order) of hash row `row`; `row == ny` gives the count.
+    #[inline]
+    fn row_start(&self, row: usize) -> usize {
+        self.cell_start[(row * self.nx).min(self.nx * self.ny)] as usize
+    }
+}
+
+/// Builds the hash and reorders the particles into hash-cell order, so that neighbours are
+/// neighbours in memory. Afterwards the hash indexes the reordered particles directly.
+pub fn sort_particles(
+    hash: &mut ParticleHash,
+    positions: &mut [Vec2],
+    velocities: &mut [Vec2],
+    affine: &mut [Mat2],
+) {
+    hash.build(positions);
+    let n = positions.len();
+    let ParticleHash {
+        sorted,
+        cell_of,
+        scratch_vec,
+        scratch_mat,
+        scratch_cell,
+        ..
+    } = hash;
+    scratch_vec.clear();
+    scratch_vec.extend(sorted.iter().map(|&k| positions[k as usize]));
+    positions.copy_from_slice(scratch_vec);
+    scratch_vec.clear();
+    scratch_vec.extend(sorted.iter().map(|&k| velocities[k as usize]));
+    velocities.copy_from_slice(scratch_vec);
+    if affine.len() == n {
+        scratch_mat.clear();
+        scratch_mat.extend(sorted.iter().map(|&k| affine[k as usize]));
+        affine.copy_from_slice(scratch_mat);
+    }
+    scratch_cell.clear();
+    scratch_cell.extend(sorted.iter().map(|&k| cell_of[k as usize]));
+    std::mem::swap(cell_of, scratch_cell);
+    for (k, s) in sorted.iter_mut().enumerate() {
+        *s = k as u32;
+    }
+    hash.ordered = true;
+}
+
+/// Pushes apart the pairs among `positions[..]` (a contiguous run of hash-ordered particles
+/// starting at global index `base`) whose first particle lies in `own`.
+///
+/// In hash order the 3×3 neighbourhood of a cell is three contiguous index ranges, one per hash
+/// row. Each pair is handled once, by its lower index: the row below holds only lower indices and
+/// is skipped, the particle's own row is scanned from the next index, the row above in full.
+fn separate_range(
+    hash: &ParticleHash,
+    positions: &mut [Vec2],
+    base: usize,
+    own: std::ops::Range<usize>,
+    min_dist: f32,
+) {
+    let min_dist2 = min_dist * min_dist;
+    let nx = hash.nx;
+    for a in own {
+        let cell = hash.cell_of[a] as usize;
+        let (ci, cj) = (cell % nx, cell / nx);
+        let (i0, i1) = (ci.saturating_sub(1), (ci + 2).min(nx));
+        let same_row_end = hash.cell_start[cj * nx + i1] as usize;
+        let above = if cj + 1 < hash.ny {
+            let row = (cj + 1) * nx;
+            hash.cell_start[row + i0] as usize..hash.cell_start[row + i1] as usize
+        } else {
+            0..0
+        };
+        let la = a - base;
+        let mut pa = positions[la];
+        for range in [a + 1..same_row_end, above] {
+            if range.is_empty() {
+                continue;
+            }
+            for pb in &mut positions[range.start - base..range.end - base] {
+                let d = *pb - pa;
+                let d2 = d.length_squared();
+                if d2 >= min_dist2 || d2 == 0.0 {
+                    continue;
+                }
+                let dist = d2.sqrt();
+                let push = d * (0.5 * (min_dist - dist) / dist);
+                pa -= push;
+                *pb += push;
+            }
+        }
+        positions[la] = pa;
+    }
 }
 
 /// Pushes every pair of particles closer than `2·radius` apart, `iterations` times.
 ///
-/// Positions are updated in place (Gauss–Seidel), so later pairs see earlier corrections; the
-/// hash is built once per call from the starting positions, as in Müller's demo.
+/// Expects `hash` built for these positions; if [`sort_particles`] reordered them, bands of
+/// hash rows run on `exec` in two phases, otherwise one serial sweep in hash order.
 pub fn separate_particles(
     hash: &mut ParticleHash,
     positions: &mut [Vec2],
     radius: f32,
     iterations: u32,
+    exec: &impl Executor,
 ) {
     if iterations == 0 || positions.len() < 2 {
         return;
     }
-    hash.build(positions);
+    if hash.sorted.len() != positions.len() {
+        hash.build(positions);
+    }
     let min_dist = 2.0 * radius;
-    let min_dist2 = min_dist * min_dist;
+    if !hash.ordered {
+        // Unsorted particles: a plain Gauss–Seidel sweep in hash order.
+        let min_dist2 = min_dist * min_dist;
+        for _ in 0..iterations {
+            for s in 0..hash.sorted.len() {
+                let a = hash.sorted[s] as usize;
+                hash.for_each_near_cell(hash.cell_of[a] as usize, |b| {
+                    let d = positions[b] - positions[a];
+                    let d2 = d.length_squared();
+                    if b == a || d2 >= min_dist2 || d2 == 0.0 {
+                        return;
+                    }
+                    let dist = d2.sqrt();
+                    let push = d * (0.5 * (min_dist - dist) / dist);
+                    positions[a] -= push;
+                    positions[b] += push;
+                });
+            }
+        }
+        return;
+    }
+    // Bands of at least two hash rows; their number depends on the grid, not on the threads.
+    let band = (hash.ny / 16).max(2);
+    let bands = hash.ny.div_ceil(band);
+    let hash = &*hash;
     for _ in 0..iterations {
-        for a in 0..positions.len() {
-            let pa = positions[a];
-            hash.for_each_near(pa, |b| {
-                if b == a {
-                    return;
-                }
-                let d = positions[b] - positions[a];
-                let d2 = d.length_squared();
-                if d2 >= min_dist2 || d2 == 0.0 {
-                    return;
-                }
-                let dist = d2.sqrt();
-                let push = d * (0.5 * (min_dist - dist) / dist);
-                positions[a] -= push;
-                positions[b] += push;
-            });
+        for parity in 0..2 {
+            let mut rest: &mut [Vec2] = positions;
+            let mut consumed = 0;
+            let mut jobs: Vec<Job> = Vec::new();
+            for b in (parity..bands).step_by(2) {
+                let (r0, r1) = (b * band, ((b + 1) * band).min(hash.ny));
+                // The band's own particles, and one row either side that it may push.
+                let lo = hash.row_start(r0.saturating_sub(1));
+                let hi = hash.row_start((r1 + 1).min(hash.ny));
+                let own = hash.row_start(r0)..hash.row_start(r1);
+                let (_, tail) = std::mem::take(&mut rest).split_at_mut(lo - consumed);
+                let (mine, tail) = tail.split_at_mut(hi - lo);
+                rest = tail;
+                consumed = hi;
+                jobs.push(Box::new(move || {
+                    separate_range(hash, mine, lo, own, min_dist)
+                }));
+            }
+            exec.run(jobs);
         }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::parallel::{ScopedThreads, Serial};
     use super::*;
+
+    fn scattered(n: usize) -> Vec<Vec2> {
+        (0..n)
+            .map(|k| Vec2::new((k * 37 % 101) as f32 * 0.01, (k * 53 % 97) as f32 * 0.01))
+            .collect()
+    }
 
     #[test]
     fn counting_sort_groups_every_particle_once() {
-        let positions: Vec<Vec2> = (0..500)
-            .map(|k| Vec2::new((k * 37 % 101) as f32 * 0.01, (k * 53 % 97) as f32 * 0.01))
-            .collect();
+        let positions = scattered(500);
         let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.05);
         hash.build(&positions);
         let mut seen = hash.sorted_indices().to_vec();
@@ -160,13 +306,98 @@ mod tests {
     }
 
     #[test]
+    fn sorting_permutes_particles_into_cell_order_and_keeps_pairs_together() {
+        let mut p = scattered(400);
+        let mut v: Vec<Vec2> = p.iter().map(|p| *p * 2.0).collect();
+        let mut a = vec![Mat2::IDENTITY; 400];
+        let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.05);
+        sort_particles(&mut hash, &mut p, &mut v, &mut a);
+        assert!(
+            p.iter().zip(&v).all(|(p, v)| *v == *p * 2.0),
+            "velocities no longer match positions"
+        );
+        let cells: Vec<(usize, usize)> = p
+            .iter()
+            .map(|&q| hash.cell_coords(q))
+            .map(|(i, j)| (j, i))
+            .collect();
+        assert!(
+            cells.windows(2).all(|w| w[0] <= w[1]),
+            "not in row-major cell order"
+        );
+    }
+
+    #[test]
     fn overlapping_pair_ends_one_diameter_apart() {
         let mut positions = vec![Vec2::new(0.5, 0.5), Vec2::new(0.51, 0.5)];
         let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-        separate_particles(&mut hash, &mut positions, 0.01, 1);
+        hash.build(&positions);
+        separate_particles(&mut hash, &mut positions, 0.01, 1, &Serial);
         let d = positions[0].distance(positions[1]);
         assert!((d - 0.02).abs() < 1e-6, "distance {d}");
         // The centre of mass does not move.
         assert!(((positions[0] + positions[1]) * 0.5 - Vec2::new(0.505, 0.5)).length() < 1e-6);
+    }
+
+    /// 1500 pseudo-random points in the unit square.
+    fn scatter() -> Vec<Vec2> {
+        let mut seed = 12345u32;
+        let mut next = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        (0..1500)
+            .map(|_| Vec2::new(0.05 + 0.9 * next(), 0.05 + 0.9 * next()))
+            .collect()
+    }
+
+    #[test]
+    fn banded_separation_is_the_same_on_any_executor_and_removes_overlap() {
+        let run = |threads: bool| {
+            let mut p = scatter();
+            let mut v = vec![Vec2::ZERO; p.len()];
+            let mut a = vec![Mat2::ZERO; p.len()];
+            let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
+            sort_particles(&mut hash, &mut p, &mut v, &mut a);
+            if threads {
+                separate_particles(&mut hash, &mut p, 0.01, 4, &ScopedThreads);
+            } else {
+                separate_particles(&mut hash, &mut p, 0.01, 4, &Serial);
+            }
+            p
+        };
+        let (serial, threaded) = (run(false), run(true));
+        assert_eq!(serial, threaded);
+        // Scattered particles of 2 cm diameter at about half packing: four passes remove most of
+        // the overlap.
+        let overlap = |p: &[Vec2]| {
+            let mut total = 0.0;
+            for (k, a) in p.iter().enumerate() {
+                for b in &p[k + 1..] {
+                    total += (0.02 - a.distance(*b)).max(0.0);
+                }
+            }
+            total
+        };
+        let start = scatter();
+        let (before, after) = (overlap(&start), overlap(&serial));
+        assert!(after < 0.2 * before, "overlap {before} → {after}");
+    }
+
+    #[test]
+    fn particles_in_the_top_and_bottom_hash_rows_are_separated() {
+        let mut p = vec![
+            Vec2::new(0.5, 0.999),
+            Vec2::new(0.505, 0.999),
+            Vec2::new(0.5, 0.001),
+            Vec2::new(0.505, 0.001),
+        ];
+        let mut v = vec![Vec2::ZERO; 4];
+        let mut a = vec![Mat2::ZERO; 4];
+        let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
+        sort_particles(&mut hash, &mut p, &mut v, &mut a);
+        separate_particles(&mut hash, &mut p, 0.01, 1, &ScopedThreads);
+        assert!((p[0].distance(p[1]) - 0.02).abs() < 1e-5, "{:?}", p);
+        assert!((p[2].distance(p[3]) - 0.02).abs() < 1e-5, "{:?}", p);
     }
 }

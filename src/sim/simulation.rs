@@ -1,9 +1,10 @@
 //! A whole simulation in one value, for headless runs and the core's tests.
 //!
-//! [`Simulation::step`] reads as the recipe: plan sub-steps from the CFL rule, then run the seven
+//! [`Simulation::step`] reads as the recipe: plan sub-steps from the CFL rule, then run the
 //! stages of [`super::step`] per sub-step, then measure. The sandbox runs the same stage functions
-//! as ECS systems in the same order.
+//! as ECS systems in the same order (on Bevy's task pool; here serially, with identical results).
 
+use super::parallel::Serial;
 use super::{
     FluidParams, FluidState, Obstacle, ProjectionStats, Scene, SceneKind, Slosh, StageTimes,
     StepDiagnostics, cfl, diagnostics, step,
@@ -62,7 +63,7 @@ impl Simulation {
             scene: scene.kind,
             dt: scene.dt,
         };
-        step::update_density(&mut sim.state, &sim.positions);
+        step::update_density(&mut sim.state, &sim.positions, &Serial);
         sim.diagnostics = sim.measure();
         sim
     }
@@ -117,25 +118,28 @@ impl Simulation {
             &mut self.affine[..],
         );
         let t = Instant::now();
-        step::integrate(state, pos, vel, &mut self.obstacles, params, dt);
+        step::integrate(state, pos, vel, &mut self.obstacles, params, dt, &Serial);
         times.integrate += ms(t);
         let t = Instant::now();
-        step::separate(state, pos, params);
+        step::sort(state, pos, vel, aff);
+        times.sort += ms(t);
+        let t = Instant::now();
+        step::separate(state, pos, params, &Serial);
         times.separate += ms(t);
         let t = Instant::now();
-        step::collide(state, pos, vel, &self.obstacles, params, dt);
+        step::collide(state, pos, vel, &self.obstacles, params, dt, &Serial);
         times.collide += ms(t);
         let t = Instant::now();
-        step::to_grid(state, pos, vel, aff, params);
+        step::to_grid(state, pos, vel, aff, params, &Serial);
         times.to_grid += ms(t);
         let t = Instant::now();
-        step::update_density(state, pos);
+        step::update_density(state, pos, &Serial);
         times.density += ms(t);
         let t = Instant::now();
         let stats = step::project(state, params, dt);
         times.project += ms(t);
         let t = Instant::now();
-        step::to_particles(state, pos, vel, aff, params);
+        step::to_particles(state, pos, vel, aff, params, &Serial);
         times.to_particles += ms(t);
         stats
     }

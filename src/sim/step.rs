@@ -1,11 +1,16 @@
 //! The FLIP step as a recipe of named stages, each a public function.
 //!
-//! The order is the seed thesis's and Müller's Ten Minute Physics #18: integrate, separate
-//! particles, collide, particles → grid, density, project, grid → particles. Each stage takes the
-//! [`FluidState`] it needs and plain particle slices, so the sandbox can run every stage as its
-//! own ECS system on component slices, while [`Simulation`](super::Simulation) runs the same
-//! functions in the same order for headless use and the core's tests.
+//! The order is the seed thesis's and Müller's Ten Minute Physics #18 — integrate, separate
+//! particles, collide, particles → grid, density, project, grid → particles — with one addition
+//! in front of separation: [`sort`] reorders the particles into hash-cell order so that every later
+//! stage walks memory in order and can be cut into parallel chunks. Each stage takes the
+//! [`FluidState`] it needs, plain particle slices and an [`Executor`], so the sandbox can run every
+//! stage as its own ECS system on component slices and Bevy's task pool, while
+//! [`Simulation`](super::Simulation) runs the same functions in the same order for headless use.
+//! Results never depend on the executor.
 
+use super::parallel::{Executor, Job, chunk_bounds, split_at_bounds};
+use super::transfer::SplatBuffers;
 use super::{
     FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank,
     boundary, density, pressure, separation, transfer,
@@ -21,10 +26,12 @@ pub const WATER_DENSITY: f32 = 1000.0;
 pub struct FluidState {
     /// The MAC grid.
     pub grid: MacGrid,
-    /// Neighbour search for particle separation.
+    /// Neighbour search and particle order.
     pub hash: ParticleHash,
     /// Pressure-solve buffers.
     pub pressure: PressureWorkspace,
+    /// Per-chunk splat accumulators.
+    pub splat: SplatBuffers,
     /// Particle radius, m.
     pub particle_radius: f32,
     /// Where particle centres may be.
@@ -46,6 +53,7 @@ impl FluidState {
             hash: ParticleHash::new(size, 2.2 * particle_radius),
             grid,
             pressure: PressureWorkspace::default(),
+            splat: SplatBuffers::default(),
             particle_radius,
             tank,
             last_projection: ProjectionStats::default(),
@@ -78,6 +86,28 @@ pub fn max_speed(velocities: &[Vec2], obstacles: &[Obstacle], gravity: Vec2, dt:
     particles.max(solids) + gravity.length() * dt
 }
 
+/// Runs `f` on [`CHUNKS`](super::parallel::CHUNKS) chunks of positions and velocities, with each
+/// chunk's first index.
+fn for_particle_chunks(
+    exec: &impl Executor,
+    positions: &mut [Vec2],
+    velocities: &mut [Vec2],
+    f: impl Fn(usize, &mut [Vec2], &mut [Vec2]) + Sync,
+) {
+    let bounds = chunk_bounds(positions.len());
+    let f = &f;
+    let jobs: Vec<Job> = split_at_bounds(positions, &bounds)
+        .into_iter()
+        .zip(split_at_bounds(velocities, &bounds))
+        .enumerate()
+        .map(|(k, (p, v))| {
+            let start = bounds[k];
+            Box::new(move || f(start, p, v)) as Job
+        })
+        .collect();
+    exec.run(jobs);
+}
+
 /// Stage 1: advection with the last projected velocity, then gravity; obstacles move by their
 /// velocity.
 ///
@@ -97,14 +127,17 @@ pub fn integrate(
     obstacles: &mut [Obstacle],
     params: &FluidParams,
     dt: f32,
+    exec: &impl Executor,
 ) {
     let dv = params.gravity * dt;
     state.start_positions.clear();
     if params.fluid_solve {
-        for (p, v) in positions.iter_mut().zip(velocities.iter_mut()) {
-            *p += *v * dt;
-            *v += dv;
-        }
+        for_particle_chunks(exec, positions, velocities, |_, pos, vel| {
+            for (p, v) in pos.iter_mut().zip(vel.iter_mut()) {
+                *p += *v * dt;
+                *v += dv;
+            }
+        });
     } else {
         // No projection to stay consistent with: plain symplectic Euler.
         state.start_positions.extend_from_slice(positions);
@@ -116,14 +149,33 @@ pub fn integrate(
     boundary::advance_obstacles(obstacles, &state.grid, dt);
 }
 
+/// Stage 1½: reorder the particles into hash-cell order (and build the neighbour hash).
+///
+/// Particles are interchangeable, so permuting their data among the entities changes nothing
+/// physical; it keeps neighbours together in memory for every later stage.
+pub fn sort(
+    state: &mut FluidState,
+    positions: &mut [Vec2],
+    velocities: &mut [Vec2],
+    affine: &mut [Mat2],
+) {
+    separation::sort_particles(&mut state.hash, positions, velocities, affine);
+}
+
 /// Stage 2: push overlapping particles apart (skipped when `collisions` is off).
-pub fn separate(state: &mut FluidState, positions: &mut [Vec2], params: &FluidParams) {
+pub fn separate(
+    state: &mut FluidState,
+    positions: &mut [Vec2],
+    params: &FluidParams,
+    exec: &impl Executor,
+) {
     if params.collisions {
         separation::separate_particles(
             &mut state.hash,
             positions,
             state.particle_radius,
             params.separation_iterations,
+            exec,
         );
     }
 }
@@ -136,32 +188,24 @@ pub fn collide(
     obstacles: &[Obstacle],
     params: &FluidParams,
     dt: f32,
+    exec: &impl Executor,
 ) {
     let stop_at_walls = !params.fluid_solve;
-    if params.collisions {
-        boundary::collide_particles(
-            positions,
-            velocities,
-            obstacles,
-            state.tank,
-            state.particle_radius,
-            stop_at_walls,
-        );
-    } else {
-        boundary::clamp_to_tank(positions, velocities, state.tank, stop_at_walls);
-    }
-    if state.start_positions.len() == positions.len() && dt > 0.0 {
-        // Corrections may only take energy out: the implied velocity is capped at the speed the
-        // particle had, or deep overlaps in a pile would be shot apart.
-        for ((v, p), p0) in velocities
-            .iter_mut()
-            .zip(positions.iter())
-            .zip(&state.start_positions)
-        {
-            let implied = (*p - *p0) / dt;
-            *v = implied.clamp_length_max(v.length());
+    let (tank, radius) = (state.tank, state.particle_radius);
+    let solids: &[Obstacle] = if params.collisions { obstacles } else { &[] };
+    let reach = if params.collisions { radius } else { 0.0 };
+    let start = &state.start_positions;
+    for_particle_chunks(exec, positions, velocities, |first, pos, vel| {
+        boundary::collide_particles(pos, vel, solids, tank, reach, stop_at_walls);
+        if start.len() >= first + pos.len() && dt > 0.0 {
+            // Corrections may only take energy out: the implied velocity is capped at the speed
+            // the particle had, or deep overlaps in a pile would be shot apart.
+            for ((v, p), p0) in vel.iter_mut().zip(pos.iter()).zip(&start[first..]) {
+                let implied = (*p - *p0) / dt;
+                *v = implied.clamp_length_max(v.length());
+            }
         }
-    }
+    });
     boundary::mark_solids(&mut state.grid, obstacles);
 }
 
@@ -172,21 +216,26 @@ pub fn to_grid(
     velocities: &[Vec2],
     affine: &[Mat2],
     params: &FluidParams,
+    exec: &impl Executor,
 ) {
     if params.fluid_solve {
         transfer::particles_to_grid(
             &mut state.grid,
+            &mut state.splat,
             positions,
             velocities,
             affine,
             params.transfer,
+            exec,
         );
     }
 }
 
 /// Stage 5: particle density on the cells (always: the diagnostics read it).
-pub fn update_density(state: &mut FluidState, positions: &[Vec2]) {
-    density::update_density(&mut state.grid, positions);
+pub fn update_density(state: &mut FluidState, positions: &[Vec2], exec: &impl Executor) {
+    let mut out = std::mem::take(&mut state.grid.density);
+    transfer::splat_density(&state.grid, &mut state.splat, positions, &mut out, exec);
+    state.grid.density = out;
 }
 
 /// Stage 6: pressure projection.
@@ -207,6 +256,7 @@ pub fn to_particles(
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
     params: &FluidParams,
+    exec: &impl Executor,
 ) {
     if params.fluid_solve {
         transfer::grid_to_particles(
@@ -216,6 +266,7 @@ pub fn to_particles(
             affine,
             params.transfer,
             params.flip_ratio,
+            exec,
         );
     }
 }

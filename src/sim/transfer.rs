@@ -12,11 +12,45 @@
 //! step only averages over faces next to fluid or solid and renormalises the weights, as Müller's
 //! Ten Minute Physics #18 does instead of an explicit extrapolation pass.
 
+use super::parallel::{CHUNKS, Executor, Job, chunk_bounds, split_at_bounds};
 use super::{CellType, MacGrid, Transfer};
 use glam::{Mat2, Vec2};
 
 const U_OFFSET: Vec2 = Vec2::new(0.0, 0.5);
 const V_OFFSET: Vec2 = Vec2::new(0.5, 0.0);
+
+/// One chunk's splat accumulators, covering only the grid rows its particles touch.
+#[derive(Clone, Debug, Default)]
+struct ChunkSplat {
+    row0: usize,
+    u: Vec<f32>,
+    v: Vec<f32>,
+    u_weight: Vec<f32>,
+    v_weight: Vec<f32>,
+}
+
+/// Per-chunk accumulators for the particle-to-grid splats, reused between steps.
+///
+/// Particles are in hash order (see [`super::separation::sort_particles`]), so each of the
+/// [`CHUNKS`] contiguous particle ranges covers a horizontal band of the tank and its
+/// accumulator is only that band: merging costs about one grid's worth of additions.
+#[derive(Clone, Debug, Default)]
+pub struct SplatBuffers {
+    chunks: Vec<ChunkSplat>,
+}
+
+/// Rows `[lo, hi]` that bilinear stencils of particles with heights in `[min_y, max_y]` touch.
+fn touched_rows(grid: &MacGrid, positions: &[Vec2]) -> (usize, usize) {
+    let (lo, hi) = positions.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+        (lo.min(p.y), hi.max(p.y))
+    });
+    if lo > hi {
+        return (0, 0);
+    }
+    let top = grid.ny - 1;
+    let row = |y: f32| ((y * grid.inv_cell_size).max(0.0) as usize).min(top);
+    (row(lo).saturating_sub(1), (row(hi) + 1).min(top))
+}
 
 /// Splats particle velocities onto the grid faces, remembers the result for FLIP, enforces the
 /// solid boundary velocities, and classifies cells as fluid, air or solid.
@@ -25,38 +59,47 @@ const V_OFFSET: Vec2 = Vec2::new(0.5, 0.0);
 /// `u` and `v` velocity components (`x_axis = ∇u`, `y_axis = ∇v`).
 pub fn particles_to_grid(
     grid: &mut MacGrid,
+    buffers: &mut SplatBuffers,
     positions: &[Vec2],
     velocities: &[Vec2],
     affine: &[Mat2],
     transfer: Transfer,
+    exec: &impl Executor,
 ) {
+    let apic = transfer == Transfer::Apic && affine.len() == positions.len();
+    let bounds = chunk_bounds(positions.len());
+    buffers.chunks.resize_with(CHUNKS, ChunkSplat::default);
+    {
+        let grid = &*grid;
+        let jobs: Vec<Job> = buffers
+            .chunks
+            .iter_mut()
+            .enumerate()
+            .map(|(k, acc)| {
+                let range = bounds[k]..bounds[k + 1];
+                let (pos, vel) = (&positions[range.clone()], &velocities[range.clone()]);
+                let aff = if apic { &affine[range] } else { &[][..] };
+                Box::new(move || splat_velocities(grid, acc, pos, vel, aff)) as Job
+            })
+            .collect();
+        exec.run(jobs);
+    }
     grid.u.fill(0.0);
     grid.v.fill(0.0);
     grid.u_weight.fill(0.0);
     grid.v_weight.fill(0.0);
-    let nx = grid.nx;
-    let h = grid.cell_size;
-    let apic = transfer == Transfer::Apic && affine.len() == positions.len();
-    for (k, (&p, &vel)) in positions.iter().zip(velocities).enumerate() {
-        let (idx, w) = grid.stencil(p, U_OFFSET);
-        for (&c, w) in idx.iter().zip(w) {
-            let mut value = vel.x;
-            if apic {
-                let node = Vec2::new((c % nx) as f32, (c / nx) as f32 + 0.5) * h;
-                value += affine[k].x_axis.dot(node - p);
+    for acc in &buffers.chunks {
+        let at = acc.row0 * grid.nx;
+        let n = acc.u.len();
+        for (dst, src) in [
+            (&mut grid.u[at..at + n], &acc.u),
+            (&mut grid.v[at..at + n], &acc.v),
+            (&mut grid.u_weight[at..at + n], &acc.u_weight),
+            (&mut grid.v_weight[at..at + n], &acc.v_weight),
+        ] {
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d += s;
             }
-            grid.u[c] += w * value;
-            grid.u_weight[c] += w;
-        }
-        let (idx, w) = grid.stencil(p, V_OFFSET);
-        for (&c, w) in idx.iter().zip(w) {
-            let mut value = vel.y;
-            if apic {
-                let node = Vec2::new((c % nx) as f32 + 0.5, (c / nx) as f32) * h;
-                value += affine[k].y_axis.dot(node - p);
-            }
-            grid.v[c] += w * value;
-            grid.v_weight[c] += w;
         }
     }
     for (u, &w) in grid.u.iter_mut().zip(&grid.u_weight) {
@@ -75,6 +118,97 @@ pub fn particles_to_grid(
     grid.v_prev.copy_from_slice(&grid.v);
     grid.enforce_solid_velocities();
     classify_cells(grid, positions);
+}
+
+/// One chunk's splat into its band accumulator.
+fn splat_velocities(
+    grid: &MacGrid,
+    acc: &mut ChunkSplat,
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    affine: &[Mat2],
+) {
+    let nx = grid.nx;
+    let h = grid.cell_size;
+    let (lo, hi) = touched_rows(grid, positions);
+    let len = (hi + 1 - lo) * nx;
+    acc.row0 = lo;
+    for a in [&mut acc.u, &mut acc.v, &mut acc.u_weight, &mut acc.v_weight] {
+        a.clear();
+        a.resize(if positions.is_empty() { 0 } else { len }, 0.0);
+    }
+    let at = lo * nx;
+    for (k, (&p, &vel)) in positions.iter().zip(velocities).enumerate() {
+        let (idx, w) = grid.stencil(p, U_OFFSET);
+        for (&c, w) in idx.iter().zip(w) {
+            let mut value = vel.x;
+            if let Some(a) = affine.get(k) {
+                let node = Vec2::new((c % nx) as f32, (c / nx) as f32 + 0.5) * h;
+                value += a.x_axis.dot(node - p);
+            }
+            acc.u[c - at] += w * value;
+            acc.u_weight[c - at] += w;
+        }
+        let (idx, w) = grid.stencil(p, V_OFFSET);
+        for (&c, w) in idx.iter().zip(w) {
+            let mut value = vel.y;
+            if let Some(a) = affine.get(k) {
+                let node = Vec2::new((c % nx) as f32 + 0.5, (c / nx) as f32) * h;
+                value += a.y_axis.dot(node - p);
+            }
+            acc.v[c - at] += w * value;
+            acc.v_weight[c - at] += w;
+        }
+    }
+}
+
+/// Splats particle counts onto the cell centres, in chunks like the velocity splat; returns the
+/// density per cell through `out` (particles per cell).
+pub fn splat_density(
+    grid: &MacGrid,
+    buffers: &mut SplatBuffers,
+    positions: &[Vec2],
+    out: &mut [f32],
+    exec: &impl Executor,
+) {
+    let bounds = chunk_bounds(positions.len());
+    buffers.chunks.resize_with(CHUNKS, ChunkSplat::default);
+    let jobs: Vec<Job> = buffers
+        .chunks
+        .iter_mut()
+        .enumerate()
+        .map(|(k, acc)| {
+            let pos = &positions[bounds[k]..bounds[k + 1]];
+            Box::new(move || {
+                let (lo, hi) = touched_rows(grid, pos);
+                acc.row0 = lo;
+                acc.u.clear();
+                acc.u.resize(
+                    if pos.is_empty() {
+                        0
+                    } else {
+                        (hi + 1 - lo) * grid.nx
+                    },
+                    0.0,
+                );
+                let at = lo * grid.nx;
+                for &p in pos {
+                    let (idx, w) = grid.stencil(p, Vec2::splat(0.5));
+                    for (&c, w) in idx.iter().zip(w) {
+                        acc.u[c - at] += w;
+                    }
+                }
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
+    out.fill(0.0);
+    for acc in &buffers.chunks {
+        let at = acc.row0 * grid.nx;
+        for (d, s) in out[at..at + acc.u.len()].iter_mut().zip(&acc.u) {
+            *d += s;
+        }
+    }
 }
 
 /// Solid where the grid says solid, fluid where a particle sits, air elsewhere; fills
@@ -99,9 +233,10 @@ pub fn classify_cells(grid: &mut MacGrid, positions: &[Vec2]) {
 }
 
 /// Interpolates one velocity component at `p` over the faces that carry information, returning
-/// `(value, change since projection, gradient)`, or `None` if no face around `p` does.
+/// `(value, change since projection, gradient)`, or `None` if no face around `p` does. The
+/// gradient is only computed when `GRADIENT` is set (APIC).
 #[inline]
-fn gather(
+fn gather<const GRADIENT: bool>(
     grid: &MacGrid,
     p: Vec2,
     offset: Vec2,
@@ -120,8 +255,10 @@ fn gather(
             ws += w[k];
             value += w[k] * field[c];
             delta += w[k] * (field[c] - prev[c]);
-            gw += grad[k];
-            gv += grad[k] * field[c];
+            if GRADIENT {
+                gw += grad[k];
+                gv += grad[k] * field[c];
+            }
         }
     }
     if ws <= 0.0 {
@@ -129,14 +266,19 @@ fn gather(
     }
     let value = value / ws;
     // Gradient of the renormalised interpolant Σwᵢuᵢ / Σwᵢ.
-    let gradient = (gv - gw * value) / ws;
+    let gradient = if GRADIENT {
+        (gv - gw * value) / ws
+    } else {
+        Vec2::ZERO
+    };
     Some((value, delta / ws, gradient))
 }
 
 /// Moves the projected grid velocities back to the particles.
 ///
 /// With [`Transfer::Flip`], `v ← (1 − α)·v_PIC + α·(v + Δv_grid)` for `α = flip_ratio`. With
-/// [`Transfer::Apic`], `v ← v_PIC` and `affine ← ∇v_grid`.
+/// [`Transfer::Apic`], `v ← v_PIC` and `affine ← ∇v_grid`. Each particle is independent, so the
+/// chunks run in parallel.
 pub fn grid_to_particles(
     grid: &MacGrid,
     positions: &[Vec2],
@@ -144,13 +286,41 @@ pub fn grid_to_particles(
     affine: &mut [Mat2],
     transfer: Transfer,
     flip_ratio: f32,
+    exec: &impl Executor,
+) {
+    let n = positions.len();
+    let apic = transfer == Transfer::Apic && affine.len() == n;
+    let bounds = chunk_bounds(n);
+    let mut affine_chunks: Vec<&mut [Mat2]> = if apic {
+        split_at_bounds(affine, &bounds)
+    } else {
+        (0..CHUNKS).map(|_| <&mut [Mat2]>::default()).collect()
+    };
+    let jobs: Vec<Job> = split_at_bounds(velocities, &bounds)
+        .into_iter()
+        .zip(affine_chunks.drain(..))
+        .enumerate()
+        .map(|(k, (vel, aff))| {
+            let pos = &positions[bounds[k]..bounds[k + 1]];
+            Box::new(move || gather_chunk(grid, pos, vel, aff, apic, flip_ratio)) as Job
+        })
+        .collect();
+    exec.run(jobs);
+}
+
+fn gather_chunk(
+    grid: &MacGrid,
+    positions: &[Vec2],
+    velocities: &mut [Vec2],
+    affine: &mut [Mat2],
+    apic: bool,
+    flip_ratio: f32,
 ) {
     let nx = grid.nx;
-    let apic = transfer == Transfer::Apic && affine.len() == positions.len();
     for (k, (&p, vel)) in positions.iter().zip(velocities.iter_mut()).enumerate() {
-        let gu = gather(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
-        let gv = gather(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
         if apic {
+            let gu = gather::<true>(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
+            let gv = gather::<true>(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
             let mut c = Mat2::ZERO;
             if let Some((value, _, gradient)) = gu {
                 vel.x = value;
@@ -162,6 +332,8 @@ pub fn grid_to_particles(
             }
             affine[k] = c;
         } else {
+            let gu = gather::<false>(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
+            let gv = gather::<false>(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
             if let Some((pic, delta, _)) = gu {
                 vel.x = (1.0 - flip_ratio) * pic + flip_ratio * (vel.x + delta);
             }
@@ -174,6 +346,7 @@ pub fn grid_to_particles(
 
 #[cfg(test)]
 mod tests {
+    use super::super::parallel::Serial;
     use super::*;
 
     fn block(grid: &MacGrid, spacing: f32) -> Vec<Vec2> {
@@ -200,7 +373,15 @@ mod tests {
             for flip_ratio in [0.0, 0.9, 1.0] {
                 let mut velocities = vec![flow; positions.len()];
                 let mut affine = vec![Mat2::ZERO; positions.len()];
-                particles_to_grid(&mut grid, &positions, &velocities, &affine, transfer);
+                particles_to_grid(
+                    &mut grid,
+                    &mut SplatBuffers::default(),
+                    &positions,
+                    &velocities,
+                    &affine,
+                    transfer,
+                    &Serial,
+                );
                 // Only interior faces away from walls carry the flow; walls carry zero.
                 let c = grid.index(8, 8);
                 assert!((grid.u[c] - flow.x).abs() < 1e-5);
@@ -212,6 +393,7 @@ mod tests {
                     &mut affine,
                     transfer,
                     flip_ratio,
+                    &Serial,
                 );
                 let mid = positions
                     .iter()
@@ -254,7 +436,15 @@ mod tests {
                 .map(|_| Mat2::from_cols(Vec2::new(0.0, omega), Vec2::new(-omega, 0.0)))
                 .collect();
             for _ in 0..20 {
-                particles_to_grid(&mut grid, &positions, &velocities, &affine, transfer);
+                particles_to_grid(
+                    &mut grid,
+                    &mut SplatBuffers::default(),
+                    &positions,
+                    &velocities,
+                    &affine,
+                    transfer,
+                    &Serial,
+                );
                 grid_to_particles(
                     &grid,
                     &positions,
@@ -262,6 +452,7 @@ mod tests {
                     &mut affine,
                     transfer,
                     0.0,
+                    &Serial,
                 );
             }
             results.push(energy(&velocities) / energy(&start));

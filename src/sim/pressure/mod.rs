@@ -26,6 +26,12 @@ pub struct PressureSystem {
     pub nx: usize,
     /// Diagonal: number of non-solid neighbours of each fluid cell.
     pub diag: Vec<f32>,
+    /// `1 / diag` (zero where `diag` is zero).
+    pub inv_diag: Vec<f32>,
+    /// Fluid cells with `(i + j)` even and a non-zero diagonal, in row order.
+    pub red: Vec<u32>,
+    /// Fluid cells with `(i + j)` odd and a non-zero diagonal, in row order.
+    pub black: Vec<u32>,
     /// Right-hand side `target − div` in face-velocity units.
     pub rhs: Vec<f32>,
 }
@@ -108,7 +114,10 @@ pub fn project(
     let system = &mut workspace.system;
     system.nx = nx;
     system.diag.resize(n, 0.0);
+    system.inv_diag.resize(n, 0.0);
     system.rhs.resize(n, 0.0);
+    system.red.clear();
+    system.black.clear();
     let drift = if params.drift_compensation && grid.rest_density > 0.0 && dt > 0.0 {
         params.drift_stiffness * grid.cell_size / dt
     } else {
@@ -133,6 +142,15 @@ pub fn project(
         };
         if diag == 0.0 {
             grid.pressure[c] = 0.0;
+            system.inv_diag[c] = 0.0;
+        } else {
+            system.inv_diag[c] = 1.0 / diag;
+            let parity = (c % nx + c / nx) % 2;
+            if parity == 0 {
+                system.red.push(c as u32)
+            } else {
+                system.black.push(c as u32)
+            }
         }
     }
 
@@ -141,7 +159,6 @@ pub fn project(
             sor::solve_sor(
                 system,
                 &mut grid.pressure,
-                &grid.fluid_cells,
                 params.sor_iterations,
                 params.over_relaxation,
             );

@@ -39,13 +39,6 @@ fn max_abs(x: &[f32], cells: &[u32]) -> f32 {
         .fold(0.0, f32::max)
 }
 
-fn dot(a: &[f32], b: &[f32], cells: &[u32]) -> f64 {
-    cells
-        .iter()
-        .map(|&c| a[c as usize] as f64 * b[c as usize] as f64)
-        .sum()
-}
-
 /// Solves `A·p = b` for the fluid cells, starting from the values already in `pressure`.
 pub fn solve_pcg(
     system: &PressureSystem,
@@ -95,35 +88,37 @@ pub fn solve_pcg(
         };
     }
     build_preconditioner(system, fluid_cells, precon);
-    apply_preconditioner(system, fluid_cells, precon, r, z);
+    let mut sigma = apply_preconditioner(system, fluid_cells, precon, r, z);
     for &c in fluid_cells {
         s[c as usize] = z[c as usize];
     }
-    let mut sigma = dot(z, r, fluid_cells);
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
-        // z ← A·s
+        // z ← A·s, fused with s·z.
+        let mut sz = 0.0f64;
         for &c in fluid_cells {
             let c = c as usize;
-            z[c] = system.apply(s, c);
+            let q = system.apply(s, c);
+            z[c] = q;
+            sz += s[c] as f64 * q as f64;
         }
-        let sz = dot(s, z, fluid_cells);
         if sz <= 0.0 {
             break;
         }
         let alpha = (sigma / sz) as f32;
+        // p += α·s and r −= α·z, fused with max|r|.
+        r_max = 0.0;
         for &c in fluid_cells {
             let c = c as usize;
             pressure[c] += alpha * s[c];
             r[c] -= alpha * z[c];
+            r_max = r_max.max(r[c].abs());
         }
-        r_max = max_abs(r, fluid_cells);
         if r_max <= goal {
             break;
         }
-        apply_preconditioner(system, fluid_cells, precon, r, z);
-        let sigma_new = dot(z, r, fluid_cells);
+        let sigma_new = apply_preconditioner(system, fluid_cells, precon, r, z);
         let beta = (sigma_new / sigma) as f32;
         for &c in fluid_cells {
             let c = c as usize;
@@ -164,14 +159,14 @@ fn build_preconditioner(system: &PressureSystem, fluid_cells: &[u32], precon: &m
     }
 }
 
-/// `z ← M⁻¹·r` by a forward then a backward triangular solve, in place in `z`.
+/// `z ← M⁻¹·r` by a forward then a backward triangular solve, in place in `z`; returns `z·r`.
 fn apply_preconditioner(
     system: &PressureSystem,
     fluid_cells: &[u32],
     precon: &[f32],
     r: &[f32],
     z: &mut [f32],
-) {
+) -> f64 {
     let nx = system.nx;
     // `precon` and `z` are zero outside the fluid, so non-fluid neighbours drop out.
     for &c in fluid_cells {
@@ -179,11 +174,14 @@ fn apply_preconditioner(
         let t = r[c] + precon[c - 1] * z[c - 1] + precon[c - nx] * z[c - nx];
         z[c] = t * precon[c];
     }
+    let mut zr = 0.0f64;
     for &c in fluid_cells.iter().rev() {
         let c = c as usize;
-        let t = z[c] + precon[c] * (z[c + 1] + z[c + nx]);
-        z[c] = t * precon[c];
+        let v = (z[c] + precon[c] * (z[c + 1] + z[c + nx])) * precon[c];
+        z[c] = v;
+        zr += v as f64 * r[c] as f64;
     }
+    zr
 }
 
 #[cfg(test)]
@@ -200,6 +198,7 @@ mod tests {
             nx,
             diag: vec![0.0; n],
             rhs: vec![0.0; n],
+            ..Default::default()
         };
         let cells: Vec<u32> = (1..6).map(|i| (i + nx) as u32).collect();
         for &c in &cells {

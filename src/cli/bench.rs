@@ -1,0 +1,763 @@
+//! `flipbox bench`: speed charted against accuracy, particles against step rate, and where the
+//! time goes, all measured through [`FluidPlugin`](crate::fluid::FluidPlugin) (the sandbox's own
+//! systems). Writes CSVs, SVG and PNG charts, and the stability matrix into a folder.
+
+use super::run::headless_app;
+use crate::fluid::{
+    FluidDiagnostics, FluidSettings, Particle, Position, SceneSettings, SloshSettings,
+};
+use crate::sim::stability::{self, StabilityCase};
+use crate::sim::{SceneKind, StageTimes, StepDiagnostics};
+use bevy::app::FixedMain;
+use bevy::prelude::{Entity, With, default};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Flags of `flipbox bench`.
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Folder for the CSVs and charts (created if missing).
+    #[arg(long, default_value = "bench")]
+    pub out: PathBuf,
+    /// A small subset that finishes in under two minutes.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// One point of the speed/accuracy chart.
+#[derive(Clone, Debug)]
+struct Config {
+    label: String,
+    group: &'static str,
+    settings: FluidSettings,
+    resolution: u32,
+    is_default: bool,
+}
+
+#[derive(Clone, Debug, Default)]
+struct Measured {
+    particles: usize,
+    ms_per_step: f32,
+    div_rms: f32,
+    volume_drift: f32,
+    still_rms: f32,
+    front: f32,
+    front_error: f32,
+}
+
+struct Sizes {
+    warmup: u64,
+    timed: u64,
+    slosh_seconds: f64,
+    still_seconds: f64,
+}
+
+/// Runs `steps` fixed steps of `scene` and returns every step's diagnostics.
+fn run_scene(
+    settings: &FluidSettings,
+    scene: SceneKind,
+    resolution: u32,
+    steps: u64,
+    keep_below: Option<f32>,
+) -> Vec<StepDiagnostics> {
+    let slosh = SloshSettings {
+        enabled: scene == SceneKind::Slosh,
+        ..default()
+    };
+    let mut app = headless_app(
+        settings.clone(),
+        SceneSettings { scene, resolution },
+        slosh,
+        1.0 / 60.0,
+    );
+    app.world_mut().run_schedule(FixedMain);
+    if let Some(fraction) = keep_below {
+        // Thin the water block to vary the particle count on a fixed grid.
+        let world = app.world_mut();
+        let top = world
+            .query_filtered::<&Position, With<Particle>>()
+            .iter(world)
+            .map(|p| p.0.y)
+            .fold(0.0f32, f32::max);
+        let cut = top * fraction;
+        let doomed: Vec<Entity> = world
+            .query_filtered::<(Entity, &Position), With<Particle>>()
+            .iter(world)
+            .filter(|(_, p)| p.0.y > cut)
+            .map(|(e, _)| e)
+            .collect();
+        for e in doomed {
+            world.despawn(e);
+        }
+    }
+    (0..steps)
+        .map(|_| {
+            app.world_mut().run_schedule(FixedMain);
+            app.world().resource::<FluidDiagnostics>().last
+        })
+        .collect()
+}
+
+fn mean(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -> f32) -> f32 {
+    history.iter().map(f).sum::<f32>() / history.len().max(1) as f32
+}
+
+fn mean_stages(history: &[StepDiagnostics]) -> StageTimes {
+    let n = history.len().max(1) as f32;
+    let mut s = StageTimes::default();
+    for d in history {
+        let t = d.stages;
+        s.integrate += t.integrate / n;
+        s.sort += t.sort / n;
+        s.separate += t.separate / n;
+        s.collide += t.collide / n;
+        s.to_grid += t.to_grid / n;
+        s.density += t.density / n;
+        s.project += t.project / n;
+        s.to_particles += t.to_particles / n;
+        s.diagnose += t.diagnose / n;
+    }
+    s
+}
+
+fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
+    let tank = run_scene(
+        &c.settings,
+        SceneKind::Tank,
+        c.resolution,
+        sizes.warmup + sizes.timed,
+        None,
+    );
+    let timed = &tank[sizes.warmup as usize..];
+    let small = (c.resolution / 2).max(16);
+    let slosh = run_scene(
+        &c.settings,
+        SceneKind::Slosh,
+        small,
+        (sizes.slosh_seconds * 60.0) as u64,
+        None,
+    );
+    let v0 = slosh.first().map(|d| d.volume_ratio).unwrap_or(1.0);
+    let still = run_scene(
+        &c.settings,
+        SceneKind::Still,
+        small,
+        (sizes.still_seconds * 60.0) as u64,
+        None,
+    );
+    let dam = run_scene(
+        &c.settings,
+        SceneKind::DamBreak,
+        (c.resolution * 64 / 100).max(16),
+        30,
+        None,
+    );
+    let front = dam.last().map(|d| d.front_x).unwrap_or(0.0);
+    Measured {
+        particles: timed.last().map(|d| d.particles).unwrap_or(0),
+        ms_per_step: mean(timed, |d| d.step_ms),
+        div_rms: mean(timed, |d| d.div_rms),
+        volume_drift: slosh
+            .iter()
+            .map(|d| (d.volume_ratio / v0 - 1.0).abs())
+            .fold(0.0, f32::max),
+        still_rms: still.last().map(|d| d.rms_speed).unwrap_or(0.0),
+        front,
+        front_error: (front - reference_front).abs(),
+    }
+}
+
+fn configs(quick: bool) -> Vec<Config> {
+    let d = FluidSettings::default();
+    let mut out = vec![Config {
+        label: "pcg 1e-3 (default)".into(),
+        group: "solver",
+        settings: d.clone(),
+        resolution: 100,
+        is_default: true,
+    }];
+    let sor: &[u32] = if quick {
+        &[20, 50]
+    } else {
+        &[10, 20, 50, 100, 200]
+    };
+    for &n in sor {
+        out.push(Config {
+            label: format!("sor {n}"),
+            group: "solver",
+            settings: FluidSettings {
+                use_sor: true,
+                sor_iterations: n,
+                ..d.clone()
+            },
+            resolution: 100,
+            is_default: false,
+        });
+    }
+    let tols: &[f32] = if quick { &[1e-2] } else { &[1e-2, 1e-4, 1e-5] };
+    for &t in tols {
+        out.push(Config {
+            label: format!("pcg {t:.0e}"),
+            group: "solver",
+            settings: FluidSettings {
+                tolerance: t,
+                ..d.clone()
+            },
+            resolution: 100,
+            is_default: false,
+        });
+    }
+    if !quick {
+        for (label, s) in [
+            (
+                "PIC",
+                FluidSettings {
+                    flip_ratio: 0.0,
+                    ..d.clone()
+                },
+            ),
+            (
+                "FLIP 0.95",
+                FluidSettings {
+                    flip_ratio: 0.95,
+                    ..d.clone()
+                },
+            ),
+            (
+                "FLIP 1.0",
+                FluidSettings {
+                    flip_ratio: 1.0,
+                    ..d.clone()
+                },
+            ),
+            (
+                "APIC",
+                FluidSettings {
+                    apic: true,
+                    ..d.clone()
+                },
+            ),
+        ] {
+            out.push(Config {
+                label: label.into(),
+                group: "transfer",
+                settings: s,
+                resolution: 100,
+                is_default: false,
+            });
+        }
+        for (label, cfl) in [("max CFL 1", 1.0), ("max CFL 5", 5.0)] {
+            out.push(Config {
+                label: label.into(),
+                group: "substeps",
+                settings: FluidSettings {
+                    max_cfl: cfl,
+                    ..d.clone()
+                },
+                resolution: 100,
+                is_default: false,
+            });
+        }
+    }
+    let resolutions: &[u32] = if quick { &[50] } else { &[50, 200] };
+    for &r in resolutions {
+        out.push(Config {
+            label: format!("res {r}"),
+            group: "resolution",
+            settings: d.clone(),
+            resolution: r,
+            is_default: false,
+        });
+    }
+    out
+}
+
+/// Indices of the points not dominated in (x, y), sorted by x.
+fn pareto(points: &[(f32, f32)]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].0.is_finite() && points[i].1.is_finite())
+        .collect();
+    idx.sort_by(|&a, &b| points[a].0.total_cmp(&points[b].0));
+    let mut best = f32::MAX;
+    idx.into_iter()
+        .filter(|&i| {
+            let keep = points[i].1 < best;
+            if keep {
+                best = points[i].1;
+            }
+            keep
+        })
+        .collect()
+}
+
+type Draw<'a, DB> = &'a DrawingArea<DB, Shift>;
+
+/// Reads one error figure off a measurement.
+type Metric = fn(&Measured) -> f32;
+
+fn log_range(values: impl Iterator<Item = f32>) -> std::ops::Range<f32> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f32::MAX, f32::MIN), |(a, b), v| (a.min(v), b.max(v)));
+    if lo > hi {
+        1e-6..1.0
+    } else {
+        lo * 0.5..hi * 2.0
+    }
+}
+
+fn draw_speed_accuracy<DB: DrawingBackend>(
+    root: Draw<DB>,
+    configs: &[Config],
+    m: &[Measured],
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((2, 2));
+    let metrics: [(&str, Metric); 4] = [
+        ("divergence RMS after projection (1/s)", |m| m.div_rms),
+        ("volume drift over the slosh run", |m| {
+            m.volume_drift.max(1e-6)
+        }),
+        ("still-water RMS speed (m/s)", |m| m.still_rms.max(1e-9)),
+        ("dam-break front error at 0.5 s (m)", |m| {
+            m.front_error.max(1e-4)
+        }),
+    ];
+    for (panel, (name, f)) in panels.iter().zip(metrics) {
+        let pts: Vec<(f32, f32)> = m.iter().map(|m| (m.ms_per_step, f(m))).collect();
+        let mut chart = ChartBuilder::on(panel)
+            .caption(name, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(64)
+            .build_cartesian_2d(
+                log_range(pts.iter().map(|p| p.0)).log_scale(),
+                log_range(pts.iter().map(|p| p.1)).log_scale(),
+            )
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("ms per step (tank)")
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let front: Vec<(f32, f32)> = pareto(&pts).into_iter().map(|i| pts[i]).collect();
+        chart
+            .draw_series(LineSeries::new(front, RED.stroke_width(2)))
+            .map_err(|e| e.to_string())?;
+        for ((c, &(x, y)), colour) in configs
+            .iter()
+            .zip(&pts)
+            .zip(configs.iter().map(|c| group_colour(c.group)))
+        {
+            let size = if c.is_default { 8 } else { 5 };
+            chart
+                .draw_series(std::iter::once(Circle::new((x, y), size, colour.filled())))
+                .map_err(|e| e.to_string())?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    c.label.clone(),
+                    (x, y),
+                    ("sans-serif", 12).into_font(),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+fn group_colour(group: &str) -> RGBColor {
+    match group {
+        "solver" => RGBColor(31, 119, 180),
+        "transfer" => RGBColor(44, 160, 44),
+        "substeps" => RGBColor(148, 103, 189),
+        _ => RGBColor(255, 127, 14),
+    }
+}
+
+/// `(series label, [(particles, steps per second)])`.
+type RateSeries = Vec<(String, Vec<(f32, f32)>)>;
+
+fn draw_rates<DB: DrawingBackend>(
+    root: Draw<DB>,
+    grids: &RateSeries,
+    modes: &RateSeries,
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let panels = root.split_evenly((1, 2));
+    for (panel, (title, series)) in panels.iter().zip([
+        ("grid sizes (all physics)", grids),
+        ("physics modes (res 100)", modes),
+    ]) {
+        let xs = series.iter().flat_map(|s| s.1.iter().map(|p| p.0));
+        let ys = series
+            .iter()
+            .flat_map(|s| s.1.iter().map(|p| p.1))
+            .chain([60.0]);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(
+                format!("fixed steps per second vs particles: {title}"),
+                ("sans-serif", 18),
+            )
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(log_range(xs).log_scale(), log_range(ys).log_scale())
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("particles")
+            .y_desc("steps / s")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let (x0, x1) = (chart.x_range().start, chart.x_range().end);
+        chart
+            .draw_series(LineSeries::new(
+                [(x0, 60.0), (x1, 60.0)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?
+            .label("60 steps/s")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
+        for (k, (label, pts)) in series.iter().enumerate() {
+            let colour = Palette99::pick(k).to_rgba();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)).point_size(3))
+                .map_err(|e| e.to_string())?
+                .label(label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+fn draw_stages<DB: DrawingBackend>(
+    root: Draw<DB>,
+    rows: &[(u32, usize, StageTimes)],
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let top = rows.iter().map(|r| r.2.total()).fold(0.0, f32::max) * 1.15;
+    let mut chart = ChartBuilder::on(root)
+        .caption(
+            "where a step's time goes (tank, defaults)",
+            ("sans-serif", 20),
+        )
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f32..rows.len() as f32, 0f32..top.max(1e-3))
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(rows.len() + 1)
+        .x_label_formatter(&|x| {
+            let k = x.floor() as usize;
+            rows.get(k)
+                .filter(|_| (x - x.floor() - 0.5).abs() < 0.51 && x.fract() > 0.2)
+                .map(|r| format!("res {} ({} particles)", r.0, r.1))
+                .unwrap_or_default()
+        })
+        .y_desc("ms per step")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let names: Vec<&str> = StageTimes::default()
+        .entries()
+        .iter()
+        .map(|e| e.0)
+        .collect();
+    for (s, name) in names.iter().enumerate() {
+        let colour = Palette99::pick(s).to_rgba();
+        let bars: Vec<Rectangle<(f32, f32)>> = rows
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                let e = r.2.entries();
+                let below: f32 = e[..s].iter().map(|e| e.1).sum();
+                Rectangle::new(
+                    [(k as f32 + 0.2, below), (k as f32 + 0.8, below + e[s].1)],
+                    colour.filled(),
+                )
+            })
+            .collect();
+        chart
+            .draw_series(bars)
+            .map_err(|e| e.to_string())?
+            .label(*name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Draws one chart as both SVG and PNG.
+fn both(
+    out: &Path,
+    name: &str,
+    size: (u32, u32),
+    draw_svg: impl Fn(Draw<SVGBackend>) -> Result<(), String>,
+    draw_png: impl Fn(Draw<BitMapBackend>) -> Result<(), String>,
+) -> Result<(), String> {
+    let svg = out.join(format!("{name}.svg"));
+    draw_svg(&SVGBackend::new(&svg, size).into_drawing_area())?;
+    let png = out.join(format!("{name}.png"));
+    draw_png(&BitMapBackend::new(&png, size).into_drawing_area())
+}
+
+/// Runs the benchmark and writes its files; returns a summary for the terminal.
+pub fn execute(args: &BenchArgs) -> Result<String, String> {
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        epaint_default_fonts::UBUNTU_LIGHT,
+    )
+    .map_err(|_| "cannot load the chart font".to_string())?;
+    let sizes = if args.quick {
+        Sizes {
+            warmup: 20,
+            timed: 60,
+            slosh_seconds: 10.0,
+            still_seconds: 2.0,
+        }
+    } else {
+        Sizes {
+            warmup: 30,
+            timed: 180,
+            slosh_seconds: 30.0,
+            still_seconds: 5.0,
+        }
+    };
+    let configs = configs(args.quick);
+    let rate_res: &[u32] = if args.quick {
+        &[50, 100]
+    } else {
+        &[50, 100, 200]
+    };
+    let fills: &[f32] = if args.quick {
+        &[0.3, 1.0]
+    } else {
+        &[0.2, 0.4, 0.7, 1.0]
+    };
+    let stage_res: &[u32] = if args.quick {
+        &[50, 100]
+    } else {
+        &[50, 100, 200]
+    };
+    let stability_cases: &[StabilityCase] = if args.quick {
+        &[StabilityCase::Defaults, StabilityCase::Sor5]
+    } else {
+        &StabilityCase::ALL
+    };
+    let total = 1
+        + configs.len()
+        + rate_res.len() * fills.len()
+        + 4 * fills.len()
+        + stage_res.len()
+        + stability_cases.len();
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+
+    // Reference dam-break front: the finest, most accurate run.
+    bar.set_message("reference dam break");
+    let fine = FluidSettings {
+        tolerance: 1e-5,
+        ..FluidSettings::default()
+    };
+    let reference_front = run_scene(&fine, SceneKind::DamBreak, 128, 30, None)
+        .last()
+        .map(|d| d.front_x)
+        .unwrap_or(0.0);
+    bar.inc(1);
+
+    let mut measured = Vec::new();
+    let mut csv = String::from(
+        "label,group,resolution,particles,ms_per_step,particle_steps_per_s,div_rms,volume_drift,still_rms,front_x,front_error,default,pareto_div\n",
+    );
+    for c in &configs {
+        bar.set_message(c.label.clone());
+        measured.push(measure(c, &sizes, reference_front));
+        bar.inc(1);
+    }
+    let div_points: Vec<(f32, f32)> = measured
+        .iter()
+        .map(|m| (m.ms_per_step, m.div_rms))
+        .collect();
+    let front = pareto(&div_points);
+    for (k, (c, m)) in configs.iter().zip(&measured).enumerate() {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{:.4},{:.0},{:.4e},{:.4e},{:.4e},{:.4},{:.4},{},{}",
+            c.label,
+            c.group,
+            c.resolution,
+            m.particles,
+            m.ms_per_step,
+            m.particles as f32 * 1000.0 / m.ms_per_step.max(1e-6),
+            m.div_rms,
+            m.volume_drift,
+            m.still_rms,
+            m.front,
+            m.front_error,
+            c.is_default,
+            front.contains(&k)
+        );
+    }
+    std::fs::write(args.out.join("speed_accuracy.csv"), &csv).map_err(|e| e.to_string())?;
+    both(
+        &args.out,
+        "speed_accuracy",
+        (1400, 1000),
+        |r| draw_speed_accuracy(r, &configs, &measured),
+        |r| draw_speed_accuracy(r, &configs, &measured),
+    )?;
+
+    // Particles against step rate.
+    let mut rates_csv = String::from("series,particles,ms_per_step,steps_per_s\n");
+    let mut rate =
+        |label: String, settings: &FluidSettings, res: u32, bar: &ProgressBar| -> Vec<(f32, f32)> {
+            fills
+                .iter()
+                .map(|&f| {
+                    bar.set_message(format!("{label} fill {f}"));
+                    let h = run_scene(
+                        settings,
+                        SceneKind::Tank,
+                        res,
+                        sizes.warmup + sizes.timed / 2,
+                        Some(f),
+                    );
+                    let timed = &h[sizes.warmup as usize..];
+                    let ms = mean(timed, |d| d.step_ms);
+                    let n = timed.last().map(|d| d.particles).unwrap_or(0);
+                    let _ = writeln!(
+                        rates_csv,
+                        "{label},{n},{ms:.4},{:.1}",
+                        1000.0 / ms.max(1e-6)
+                    );
+                    bar.inc(1);
+                    (n as f32, 1000.0 / ms.max(1e-6))
+                })
+                .collect()
+        };
+    let d = FluidSettings::default();
+    let grids: RateSeries = rate_res
+        .iter()
+        .map(|&r| (format!("res {r}"), rate(format!("res {r}"), &d, r, &bar)))
+        .collect();
+    let modes: RateSeries = [
+        ("all", FluidSettings::default()),
+        (
+            "collisions only",
+            FluidSettings {
+                fluid_solve: false,
+                ..d.clone()
+            },
+        ),
+        (
+            "fluid only",
+            FluidSettings {
+                collisions: false,
+                ..d.clone()
+            },
+        ),
+        (
+            "none",
+            FluidSettings {
+                fluid_solve: false,
+                collisions: false,
+                ..d.clone()
+            },
+        ),
+    ]
+    .into_iter()
+    .map(|(l, s)| (l.to_string(), rate(l.to_string(), &s, 100, &bar)))
+    .collect();
+    std::fs::write(args.out.join("particles_step_rate.csv"), &rates_csv)
+        .map_err(|e| e.to_string())?;
+    both(
+        &args.out,
+        "particles_step_rate",
+        (1400, 600),
+        |r| draw_rates(r, &grids, &modes),
+        |r| draw_rates(r, &grids, &modes),
+    )?;
+
+    // Stage breakdown.
+    let mut stages = Vec::new();
+    let mut stages_csv = String::from("resolution,particles");
+    for (name, _) in StageTimes::default().entries() {
+        let _ = write!(stages_csv, ",{name}");
+    }
+    stages_csv.push_str(",total\n");
+    for &r in stage_res {
+        bar.set_message(format!("stages at res {r}"));
+        let h = run_scene(&d, SceneKind::Tank, r, sizes.warmup + sizes.timed, None);
+        let timed = &h[sizes.warmup as usize..];
+        let s = mean_stages(timed);
+        let n = timed.last().map(|d| d.particles).unwrap_or(0);
+        let _ = write!(stages_csv, "{r},{n}");
+        for (_, v) in s.entries() {
+            let _ = write!(stages_csv, ",{v:.4}");
+        }
+        let _ = writeln!(stages_csv, ",{:.4}", mean(timed, |d| d.step_ms));
+        stages.push((r, n, s));
+        bar.inc(1);
+    }
+    std::fs::write(args.out.join("stages.csv"), &stages_csv).map_err(|e| e.to_string())?;
+    both(
+        &args.out,
+        "stage_breakdown",
+        (1000, 700),
+        |r| draw_stages(r, &stages),
+        |r| draw_stages(r, &stages),
+    )?;
+
+    // Stability matrix.
+    let mut rows = Vec::new();
+    for &case in stability_cases {
+        bar.set_message(case.label());
+        rows.push(stability::run_case(
+            case,
+            50,
+            if args.quick { 3.0 } else { 10.0 },
+        ));
+        bar.inc(1);
+    }
+    let matrix = stability::table(&rows);
+    std::fs::write(args.out.join("stability.md"), &matrix).map_err(|e| e.to_string())?;
+    bar.finish_and_clear();
+
+    let mut summary = String::new();
+    let _ = writeln!(summary, "wrote {} (CSV, SVG, PNG)", args.out.display());
+    let _ = writeln!(summary, "\nspeed vs accuracy (tank):\n{csv}");
+    let _ = writeln!(summary, "particles vs step rate:\n{rates_csv}");
+    let _ = writeln!(summary, "stage breakdown (ms):\n{stages_csv}");
+    let _ = writeln!(
+        summary,
+        "stability matrix (tank res 50, dragged obstacle):\n{matrix}"
+    );
+    Ok(summary)
+}

@@ -1,0 +1,140 @@
+//! Splitting stages into jobs, and who runs them.
+//!
+//! The core stays free of any thread pool: a stage cuts its work into a *fixed* number of chunks
+//! ([`CHUNKS`], whatever the machine), wraps each in a job that owns its disjoint slices, and
+//! hands the jobs to an [`Executor`]. [`Serial`] runs them in order; the sandbox runs them on
+//! Bevy's compute task pool. Because the cut and the order in which partial results are merged
+//! never depend on the thread count, every executor gives bit-identical results.
+
+/// Chunks a particle stage is cut into: enough to keep 8 threads busy, few enough that merging
+/// per-chunk grid accumulators stays cheap.
+pub const CHUNKS: usize = 8;
+
+/// A unit of work that owns its borrows.
+pub type Job<'a> = Box<dyn FnOnce() + Send + 'a>;
+
+/// Runs jobs, possibly concurrently, and returns when all have finished.
+pub trait Executor: Sync {
+    /// Runs every job.
+    fn run<'a>(&self, jobs: Vec<Job<'a>>);
+
+    /// How many jobs can run at once: the split to use where the result does not depend on it.
+    fn threads(&self) -> usize;
+}
+
+/// Runs jobs one after another on the calling thread.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Serial;
+
+impl Executor for Serial {
+    fn run<'a>(&self, jobs: Vec<Job<'a>>) {
+        for job in jobs {
+            job();
+        }
+    }
+
+    fn threads(&self) -> usize {
+        1
+    }
+}
+
+/// Runs jobs on scoped OS threads (for headless use without a pool).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ScopedThreads;
+
+impl Executor for ScopedThreads {
+    fn run<'a>(&self, mut jobs: Vec<Job<'a>>) {
+        let Some(first) = jobs.pop() else { return };
+        std::thread::scope(|s| {
+            for job in jobs {
+                s.spawn(job);
+            }
+            first();
+        });
+    }
+
+    fn threads(&self) -> usize {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
+}
+
+/// Boundaries cutting `n` items into [`CHUNKS`] nearly equal contiguous ranges.
+pub fn chunk_bounds(n: usize) -> [usize; CHUNKS + 1] {
+    let mut b = [0; CHUNKS + 1];
+    for (k, v) in b.iter_mut().enumerate() {
+        *v = n * k / CHUNKS;
+    }
+    b
+}
+
+/// Cuts `slice` at `bounds` into disjoint mutable pieces.
+pub fn split_at_bounds<'a, T>(mut slice: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(bounds.len().saturating_sub(1));
+    for w in bounds.windows(2) {
+        let (head, tail) = slice.split_at_mut(w[1] - w[0]);
+        out.push(head);
+        slice = tail;
+    }
+    out
+}
+
+/// Runs `f(chunk_index, first_item_index, pieces…)` over [`CHUNKS`] contiguous chunks of three
+/// parallel slices.
+pub fn for_chunks3<A: Send, B: Send, C: Send>(
+    exec: &impl Executor,
+    a: &mut [A],
+    b: &mut [B],
+    c: &mut [C],
+    f: impl Fn(usize, usize, &mut [A], &mut [B], &mut [C]) + Sync,
+) {
+    let n = a.len();
+    debug_assert!(b.len() == n && c.len() == n);
+    let bounds = chunk_bounds(n);
+    let f = &f;
+    let jobs: Vec<Job> = split_at_bounds(a, &bounds)
+        .into_iter()
+        .zip(split_at_bounds(b, &bounds))
+        .zip(split_at_bounds(c, &bounds))
+        .enumerate()
+        .map(|(k, ((a, b), c))| {
+            let start = bounds[k];
+            Box::new(move || f(k, start, a, b, c)) as Job
+        })
+        .collect();
+    exec.run(jobs);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn chunks_cover_every_item_once_with_any_executor() {
+        for n in [0, 1, 7, 8, 1000, 1001] {
+            let b = chunk_bounds(n);
+            assert_eq!((b[0], b[CHUNKS]), (0, n));
+            assert!(b.windows(2).all(|w| w[0] <= w[1]));
+            let mut x = vec![0u32; n];
+            let mut y = vec![0u32; n];
+            let mut z = vec![0u32; n];
+            let calls = AtomicUsize::new(0);
+            for_chunks3(
+                &ScopedThreads,
+                &mut x,
+                &mut y,
+                &mut z,
+                |_, start, a, b, _| {
+                    calls.fetch_add(1, Ordering::Relaxed);
+                    for (i, (a, b)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+                        *a += 1;
+                        *b = (start + i) as u32;
+                    }
+                },
+            );
+            assert_eq!(calls.load(Ordering::Relaxed), CHUNKS);
+            assert!(x.iter().all(|&v| v == 1));
+            assert!(y.iter().enumerate().all(|(i, &v)| v == i as u32));
+        }
+    }
+}

@@ -1,0 +1,163 @@
+//! The stability matrix: the tank with a dragged obstacle under the settings where FLIP
+//! solvers usually fail.
+//!
+//! Each case runs the `tank` scene for a while with the obstacle swept back and forth through the
+//! water (as a user drags it) and records the worst speed, the volume band, leaks and NaN. The
+//! defaults must stay bounded; the known-bad settings must be *visible* in the diagnostics
+//! (volume loss, divergence) rather than corrupt the state silently.
+
+use super::{PressureSolver, SceneConfig, SceneKind, Simulation, StepDiagnostics};
+use glam::Vec2;
+
+/// One failure-prone setting.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StabilityCase {
+    /// Our defaults (PCG, FLIP 0.9, drift compensation, 2 separation passes), drag at 4 m/s.
+    Defaults,
+    /// Pure FLIP.
+    PureFlip,
+    /// A 0.1 s step (10 FPS physics).
+    LargeStep,
+    /// SOR with 5 iterations.
+    Sor5,
+    /// SOR with 20 iterations.
+    Sor20,
+    /// No drift compensation.
+    NoDrift,
+    /// No particle separation.
+    NoSeparation,
+    /// The obstacle dragged at 20 m/s.
+    FastObstacle,
+}
+
+impl StabilityCase {
+    /// Every case, in table order.
+    pub const ALL: [StabilityCase; 8] = [
+        StabilityCase::Defaults,
+        StabilityCase::PureFlip,
+        StabilityCase::LargeStep,
+        StabilityCase::Sor5,
+        StabilityCase::Sor20,
+        StabilityCase::NoDrift,
+        StabilityCase::NoSeparation,
+        StabilityCase::FastObstacle,
+    ];
+
+    /// Row label.
+    pub fn label(self) -> &'static str {
+        match self {
+            StabilityCase::Defaults => "defaults (pcg, flip 0.9)",
+            StabilityCase::PureFlip => "flip_ratio 1.0",
+            StabilityCase::LargeStep => "dt 1/10 s",
+            StabilityCase::Sor5 => "sor 5 iterations",
+            StabilityCase::Sor20 => "sor 20 iterations",
+            StabilityCase::NoDrift => "drift compensation off",
+            StabilityCase::NoSeparation => "separation off",
+            StabilityCase::FastObstacle => "obstacle at 20 m/s",
+        }
+    }
+}
+
+/// What one case measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StabilityRow {
+    /// The case.
+    pub case: StabilityCase,
+    /// Largest particle speed seen, m/s.
+    pub max_speed: f32,
+    /// Lowest and highest volume ratio.
+    pub volume: (f32, f32),
+    /// Volume ratio at the end.
+    pub final_volume: f32,
+    /// Mean divergence RMS after projection, 1/s.
+    pub div_rms: f32,
+    /// Most leaks in any step.
+    pub leaks: usize,
+    /// Whether any step produced NaN.
+    pub nan: bool,
+    /// Most sub-steps in a step.
+    pub substeps: u32,
+    /// Mean wall time per step, ms.
+    pub step_ms: f32,
+}
+
+/// Runs one case for `seconds` of simulated time at `resolution`.
+pub fn run_case(case: StabilityCase, resolution: u32, seconds: f32) -> StabilityRow {
+    let scene = SceneConfig {
+        kind: SceneKind::Tank,
+        resolution: Some(resolution),
+        ..Default::default()
+    }
+    .build()
+    .expect("valid scene");
+    let mut sim = Simulation::new(scene);
+    let mut dt = 1.0 / 60.0;
+    let mut drag_speed = 4.0;
+    match case {
+        StabilityCase::Defaults => {}
+        StabilityCase::PureFlip => sim.params.flip_ratio = 1.0,
+        StabilityCase::LargeStep => dt = 0.1,
+        StabilityCase::Sor5 | StabilityCase::Sor20 => {
+            sim.params.solver = PressureSolver::Sor;
+            sim.params.sor_iterations = if case == StabilityCase::Sor5 { 5 } else { 20 };
+        }
+        StabilityCase::NoDrift => sim.params.drift_compensation = false,
+        StabilityCase::NoSeparation => sim.params.separation_iterations = 0,
+        StabilityCase::FastObstacle => drag_speed = 20.0,
+    }
+    // The drag: back and forth along a line through the water, like a hand on the mouse.
+    let size = sim.state.grid.interior_size();
+    let (left, right) = (
+        Vec2::new(0.15 * size.x, 0.3 * size.y),
+        Vec2::new(0.85 * size.x, 0.3 * size.y),
+    );
+    sim.obstacles[0].position = left;
+    let mut heading = right;
+    let steps = (seconds / dt).round() as usize;
+    let mut history: Vec<StepDiagnostics> = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        let o = &mut sim.obstacles[0];
+        if o.position.distance(heading) < drag_speed * dt {
+            heading = if heading == right { left } else { right };
+        }
+        o.velocity = (heading - o.position).normalize_or_zero() * drag_speed;
+        history.push(*sim.step(dt));
+    }
+    let n = history.len().max(1) as f32;
+    StabilityRow {
+        case,
+        max_speed: history.iter().map(|d| d.max_speed).fold(0.0, f32::max),
+        volume: history.iter().fold((f32::MAX, f32::MIN), |(lo, hi), d| {
+            (lo.min(d.volume_ratio), hi.max(d.volume_ratio))
+        }),
+        final_volume: history.last().map(|d| d.volume_ratio).unwrap_or(0.0),
+        div_rms: history.iter().map(|d| d.div_rms).sum::<f32>() / n,
+        leaks: history.iter().map(|d| d.leaks).max().unwrap_or(0),
+        nan: history.iter().any(|d| d.has_nan()),
+        substeps: history.iter().map(|d| d.substeps).max().unwrap_or(0),
+        step_ms: history.iter().map(|d| d.step_ms).sum::<f32>() / n,
+    }
+}
+
+/// The rows as a Markdown table.
+pub fn table(rows: &[StabilityRow]) -> String {
+    let mut out = String::from(
+        "| setting | max speed m/s | volume min..max | final volume | div RMS 1/s | leaks | NaN | max sub-steps | ms/step |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        out += &format!(
+            "| {} | {:.2} | {:.4}..{:.4} | {:.4} | {:.2e} | {} | {} | {} | {:.2} |\n",
+            r.case.label(),
+            r.max_speed,
+            r.volume.0,
+            r.volume.1,
+            r.final_volume,
+            r.div_rms,
+            r.leaks,
+            if r.nan { "yes" } else { "no" },
+            r.substeps,
+            r.step_ms
+        );
+    }
+    out
+}
