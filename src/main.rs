@@ -27,6 +27,21 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Some(Command::RenderBench(a)) => {
+            let r = flipbox::sandbox::render_bench(a.scene, a.res, a.frames, !a.paused);
+            println!(
+                "{} particles, {} frames in {:.2} s: {:.1} FPS; {} fixed steps ({:.1}/s, physics {}); adapter {}",
+                r.particles,
+                r.frames,
+                r.seconds,
+                r.fps(),
+                r.steps,
+                r.steps as f64 / r.seconds.max(1e-9),
+                if r.physics { "on" } else { "off" },
+                r.adapter
+            );
+            ExitCode::SUCCESS
+        }
         None => {
             flipbox::sandbox::run(cli.scene, cli.screenshot, cli.frames);
             ExitCode::SUCCESS

@@ -74,3 +74,128 @@ fn take_screenshot(mut commands: Commands, plan: Option<ResMut<ScreenshotPlan>>)
         );
     commands.remove_resource::<ScreenshotPlan>();
 }
+
+/// What [`render_bench`] measured.
+#[derive(Clone, Debug, Default)]
+pub struct RenderReport {
+    /// Particles drawn.
+    pub particles: usize,
+    /// Frames timed (after the warm-up).
+    pub frames: u32,
+    /// Their wall time, s.
+    pub seconds: f64,
+    /// Fixed simulation steps run while timing.
+    pub steps: u64,
+    /// Whether physics ran.
+    pub physics: bool,
+    /// The GPU adapter, as wgpu names it.
+    pub adapter: String,
+}
+
+impl RenderReport {
+    /// Frames per second.
+    pub fn fps(&self) -> f64 {
+        self.frames as f64 / self.seconds.max(1e-9)
+    }
+}
+
+#[derive(Resource)]
+struct BenchPlan {
+    warmup: u32,
+    frames: u32,
+    seen: u32,
+    start: Option<(std::time::Instant, u64)>,
+}
+
+/// Renders `scene` into a 1600×900 offscreen image for `frames` frames (after a warm-up), with
+/// or without physics, and reports the frame rate: the sandbox's drawing without a window, for
+/// GPUs on machines with no display.
+pub fn render_bench(scene: SceneKind, resolution: u32, frames: u32, physics: bool) -> RenderReport {
+    use bevy::app::ScheduleRunnerPlugin;
+    use bevy::camera::RenderTarget;
+    use bevy::render::render_resource::TextureFormat;
+    use bevy::window::ExitCondition;
+    use bevy::winit::WinitPlugin;
+
+    let sink = std::sync::Arc::new(std::sync::Mutex::new(RenderReport {
+        physics,
+        ..default()
+    }));
+    let mut app = App::new();
+    app.add_plugins(
+        DefaultPlugins
+            .set(crate::fluid::task_pool_plugin())
+            .set(WindowPlugin {
+                primary_window: None,
+                exit_condition: ExitCondition::DontExit,
+                ..default()
+            })
+            .disable::<WinitPlugin>(),
+    )
+    .add_plugins(ScheduleRunnerPlugin::run_loop(std::time::Duration::ZERO))
+    .add_plugins(FluidPlugin::default())
+    .insert_resource(SceneSettings { scene, resolution })
+    .insert_resource(crate::fluid::StepControl {
+        paused: !physics,
+        step_requests: 0,
+    })
+    .insert_resource(BenchPlan {
+        warmup: 60,
+        frames,
+        seen: 0,
+        start: None,
+    })
+    .insert_resource(ReportSink(sink.clone()));
+    crate::render::plugin(&mut app);
+    app.add_systems(
+        PostStartup,
+        |mut commands: Commands,
+         mut images: ResMut<Assets<Image>>,
+         cams: Query<Entity, With<crate::render::TankCamera>>| {
+            let image = Image::new_target_texture(1600, 900, TextureFormat::Rgba8UnormSrgb, None);
+            let handle = images.add(image);
+            for cam in &cams {
+                commands
+                    .entity(cam)
+                    .insert(RenderTarget::Image(handle.clone().into()));
+            }
+        },
+    )
+    .add_systems(Last, time_frames);
+    app.run();
+    // The runner owns the world once it runs; the report comes back through the shared sink.
+    sink.lock().map(|r| r.clone()).unwrap_or_default()
+}
+
+/// Where [`time_frames`] leaves its report.
+#[derive(Resource)]
+struct ReportSink(std::sync::Arc<std::sync::Mutex<RenderReport>>);
+
+fn time_frames(
+    mut plan: ResMut<BenchPlan>,
+    sink: Res<ReportSink>,
+    clock: Res<crate::fluid::SimClock>,
+    particles: Query<(), With<crate::fluid::Particle>>,
+    adapter: Option<Res<bevy::render::renderer::RenderAdapterInfo>>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    plan.seen += 1;
+    if plan.seen == plan.warmup {
+        plan.start = Some((std::time::Instant::now(), clock.steps));
+    }
+    if let Some((start, steps)) = plan.start
+        && plan.seen == plan.warmup + plan.frames
+    {
+        let Ok(mut report) = sink.0.lock() else {
+            return;
+        };
+        report.frames = plan.frames;
+        report.seconds = start.elapsed().as_secs_f64();
+        report.steps = clock.steps - steps;
+        report.particles = particles.iter().count();
+        report.adapter = adapter
+            .map(|a| format!("{} ({:?})", a.name, a.backend))
+            .unwrap_or_default();
+        exit.write(AppExit::Success);
+    }
+}

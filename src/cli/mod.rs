@@ -32,6 +32,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Benchmark speed against accuracy and write CSVs and charts.
     Bench(bench::BenchArgs),
+    /// Time the sandbox's drawing into an offscreen image (for GPUs without a display).
+    RenderBench(RenderBenchArgs),
 }
 
 /// Pressure solver choice on the command line.
@@ -73,4 +75,21 @@ impl From<SloshArg> for SloshMode {
 /// Parses a scene name for clap.
 pub fn parse_scene(s: &str) -> Result<SceneKind, String> {
     s.parse()
+}
+
+/// Flags of `flipbox render-bench`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RenderBenchArgs {
+    /// Scene to draw.
+    #[arg(long, value_parser = parse_scene, default_value = "tank")]
+    pub scene: SceneKind,
+    /// Cells across the tank height (tank: 100 gives 25,752 particles, 200 gives 106,908).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(8..=800))]
+    pub res: u32,
+    /// Frames to time after a 60-frame warm-up.
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub frames: u32,
+    /// Draw only: pause the physics.
+    #[arg(long)]
+    pub paused: bool,
 }

@@ -1,9 +1,12 @@
-//! Drawing: particles as batched sprites sharing one soft disc texture, obstacles as filled
-//! circles, the tank outline, an optional cell-type/pressure overlay and the gravity arrow.
+//! Drawing: particles as soft-edged round quads, obstacles as filled circles, the tank outline, an
+//! optional cell-type/pressure overlay and the gravity arrow.
 //!
-//! Every particle entity gets a [`Sprite`] as a required component (registered here, so the
-//! headless [`FluidPlugin`](crate::fluid::FluidPlugin) never pays for it). All sprites share one
-//! image, so Bevy batches them into a handful of draw calls.
+//! All particles are one dynamic mesh: a textured quad (the soft disc) per particle, rewritten in
+//! place each frame from the particles' positions and velocities, drawn in one draw call. Bevy's
+//! batched sprites were tried first: every sprite entity costs transform propagation, visibility,
+//! extraction and batching each frame, which held 25,752 particles at 135 FPS but 106,908 at only
+//! 25 FPS on an H100 (the CPU side, not the GPU, was the limit). The mesh keeps particles free of
+//! render components, so the headless simulation's table stays small too.
 
 use crate::fluid::{
     ActiveParams, FluidGrid, FluidSettings, ObstacleBody, Particle, Position, SloshSettings,
@@ -11,14 +14,15 @@ use crate::fluid::{
 };
 use crate::sim::CellType;
 use bevy::asset::{RenderAssetUsages, uuid_handle};
-use bevy::camera::visibility::RenderLayers;
-use bevy::camera::{CameraOutputMode, ScalingMode, Viewport};
+use bevy::camera::visibility::NoFrustumCulling;
+use bevy::camera::{ScalingMode, Viewport};
+use bevy::mesh::{Indices, PrimitiveTopology, VertexAttributeValues};
 use bevy::prelude::*;
-use bevy::render::render_resource::{BlendState, Extent3d, TextureDimension, TextureFormat};
+use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use bevy::sprite_render::AlphaMode2d;
 use bevy::window::PrimaryWindow;
-use bevy_egui::{EguiGlobalSettings, PrimaryEguiContext};
 
-/// The soft disc every particle sprite uses.
+/// The soft disc every particle quad uses.
 pub const PARTICLE_IMAGE: Handle<Image> = uuid_handle!("4f0c3c51-2a5b-4b5e-9a47-6a0d7f1e2b11");
 /// Texture size of the disc, px.
 const DISC_SIZE: u32 = 32;
@@ -26,17 +30,20 @@ const DISC_SIZE: u32 = 32;
 pub(crate) fn plugin(app: &mut App) {
     app.init_resource::<RenderSettings>()
         .init_resource::<PanelWidth>()
-        .register_required_components_with::<Particle, Sprite>(|| Sprite {
-            image: PARTICLE_IMAGE,
-            custom_size: Some(Vec2::ONE),
-            ..default()
-        })
-        .add_systems(Startup, (make_disc_image, spawn_camera, spawn_overlay))
+        .add_systems(
+            Startup,
+            (
+                make_disc_image,
+                spawn_camera,
+                spawn_overlay,
+                spawn_particle_mesh,
+            ),
+        )
         .add_systems(
             PostUpdate,
             (
                 fit_camera,
-                sync_particles,
+                update_particle_mesh,
                 sync_obstacles,
                 update_overlay,
                 draw_tank,
@@ -133,28 +140,11 @@ fn make_disc_image(mut images: ResMut<Assets<Image>>) {
 #[derive(Component)]
 pub struct TankCamera;
 
-fn spawn_camera(mut commands: Commands, mut egui: ResMut<EguiGlobalSettings>) {
+fn spawn_camera(mut commands: Commands) {
     commands.spawn((
         TankCamera,
         Camera2d,
         Projection::Orthographic(OrthographicProjection::default_2d()),
-    ));
-    // egui gets a camera of its own over the whole window, drawn after the tank: the tank
-    // camera's viewport leaves room for the panel, and egui must not be shifted by it.
-    egui.auto_create_primary_context = false;
-    commands.spawn((
-        PrimaryEguiContext,
-        Camera2d,
-        RenderLayers::none(),
-        Camera {
-            order: 1,
-            output_mode: CameraOutputMode::Write {
-                blend_state: Some(BlendState::ALPHA_BLENDING),
-                clear_color: ClearColorConfig::None,
-            },
-            clear_color: ClearColorConfig::Custom(Color::NONE),
-            ..default()
-        },
     ));
 }
 
@@ -167,32 +157,38 @@ fn spawn_overlay(mut commands: Commands) {
     ));
 }
 
-/// Keeps the whole tank in view beside the panel, at its aspect ratio, on any window size.
+/// Keeps the whole tank in view beside the panel, at its aspect ratio, on any window (or
+/// offscreen image) size.
 fn fit_camera(
     grid: Option<Res<FluidGrid>>,
     window: Query<&Window, With<PrimaryWindow>>,
     panel: Res<PanelWidth>,
     mut camera: Query<(&mut Camera, &mut Projection, &mut Transform), With<TankCamera>>,
 ) {
-    let (Some(grid), Ok(window)) = (grid, window.single()) else {
-        return;
-    };
+    let Some(grid) = grid else { return };
     let Ok((mut camera, mut projection, mut transform)) = camera.single_mut() else {
         return;
     };
     let g = &grid.0.grid;
     let size = Vec2::new(g.nx as f32, g.ny as f32) * g.cell_size;
-    let scale = window.scale_factor();
+    let (target, scale) = match window.single() {
+        Ok(w) => (w.physical_size(), w.scale_factor()),
+        Err(_) => match camera.physical_target_size() {
+            Some(t) => (t, 1.0),
+            None => return,
+        },
+    };
     let panel_px = (panel.0 * scale) as u32;
-    let phys = window.physical_size();
-    if phys.x <= panel_px + 16 || phys.y < 16 {
+    if target.x <= panel_px + 16 || target.y < 16 {
         return;
     }
-    camera.viewport = Some(Viewport {
-        physical_position: UVec2::new(panel_px, 0),
-        physical_size: UVec2::new(phys.x - panel_px, phys.y),
-        ..default()
-    });
+    if panel_px > 0 {
+        camera.viewport = Some(Viewport {
+            physical_position: UVec2::new(panel_px, 0),
+            physical_size: UVec2::new(target.x - panel_px, target.y),
+            ..default()
+        });
+    }
     if let Projection::Orthographic(ortho) = &mut *projection {
         ortho.scaling_mode = ScalingMode::AutoMin {
             min_width: size.x * 1.04,
@@ -216,12 +212,58 @@ pub fn speed_color(t: f32) -> Color {
     Color::srgb(c.x, c.y, c.z)
 }
 
-fn sync_particles(
-    mut particles: Query<(&Position, &Velocity, &mut Transform, &mut Sprite), With<Particle>>,
+/// Marks the mesh that draws every particle.
+#[derive(Component)]
+struct ParticleMesh;
+
+fn spawn_particle_mesh(
+    mut commands: Commands,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<ColorMaterial>>,
+) {
+    let mut mesh = Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
+    );
+    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, Vec::<[f32; 3]>::new());
+    mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, Vec::<[f32; 2]>::new());
+    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, Vec::<[f32; 4]>::new());
+    mesh.insert_indices(Indices::U32(Vec::new()));
+    commands.spawn((
+        ParticleMesh,
+        Mesh2d(meshes.add(mesh)),
+        MeshMaterial2d(materials.add(ColorMaterial {
+            texture: Some(PARTICLE_IMAGE),
+            alpha_mode: AlphaMode2d::Blend,
+            ..ColorMaterial::from_color(Color::WHITE)
+        })),
+        Transform::default(),
+        // The mesh changes every frame; its spawn-time bounds would cull it wrongly.
+        NoFrustumCulling,
+    ));
+}
+
+/// Corners of a particle quad, counter-clockwise, with their texture coordinates.
+const CORNERS: [([f32; 2], [f32; 2]); 4] = [
+    ([-0.5, -0.5], [0.0, 1.0]),
+    ([0.5, -0.5], [1.0, 1.0]),
+    ([0.5, 0.5], [1.0, 0.0]),
+    ([-0.5, 0.5], [0.0, 0.0]),
+];
+
+fn update_particle_mesh(
+    particles: Query<(&Position, &Velocity), With<Particle>>,
+    mesh: Query<&Mesh2d, With<ParticleMesh>>,
+    mut meshes: ResMut<Assets<Mesh>>,
     grid: Option<Res<FluidGrid>>,
     settings: Res<RenderSettings>,
 ) {
-    let Some(grid) = grid else { return };
+    let (Some(grid), Ok(handle)) = (grid, mesh.single()) else {
+        return;
+    };
+    let Some(mut mesh) = meshes.get_mut(&handle.0) else {
+        return;
+    };
     let state = &grid.0;
     let g = &state.grid;
     let size = 2.0 * state.particle_radius * settings.sprite_scale;
@@ -231,24 +273,57 @@ fn sync_particles(
         .map(|&c| g.pressure[c as usize])
         .fold(1e-9f32, f32::max);
     let inv_speed = 1.0 / settings.max_speed.max(1e-3);
-    particles
-        .par_iter_mut()
-        .for_each(|(p, v, mut t, mut sprite)| {
-            t.translation = p.0.extend(0.0);
-            t.scale = Vec3::new(size, size, 1.0);
-            let value = match settings.color_mode {
-                ColorMode::Speed => v.0.length() * inv_speed,
-                ColorMode::Density => {
-                    let (i, j) = g.cell_of(p.0);
-                    (g.density[g.index(i, j)] / g.rest_density - 0.5).clamp(0.0, 1.0)
-                }
-                ColorMode::Pressure => {
-                    let (i, j) = g.cell_of(p.0);
-                    g.pressure[g.index(i, j)] / max_p
-                }
-            };
-            sprite.color = speed_color(value);
-        });
+    let n = particles.iter().len();
+
+    // Vertex count follows the particle count; UVs and indices only change with it.
+    let resized = match mesh.attribute(Mesh::ATTRIBUTE_POSITION) {
+        Some(a) => a.len() != 4 * n,
+        None => true,
+    };
+    if resized {
+        mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3]; 4 * n]);
+        mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, vec![[0.0f32; 4]; 4 * n]);
+        mesh.insert_attribute(
+            Mesh::ATTRIBUTE_UV_0,
+            (0..n)
+                .flat_map(|_| CORNERS.map(|c| c.1))
+                .collect::<Vec<_>>(),
+        );
+        let indices = (0..n as u32)
+            .flat_map(|k| [0, 1, 2, 0, 2, 3].map(|i| 4 * k + i))
+            .collect();
+        mesh.insert_indices(Indices::U32(indices));
+    }
+    let color_of = |p: Vec2, v: Vec2| {
+        let value = match settings.color_mode {
+            ColorMode::Speed => v.length() * inv_speed,
+            ColorMode::Density => {
+                let (i, j) = g.cell_of(p);
+                (g.density[g.index(i, j)] / g.rest_density - 0.5).clamp(0.0, 1.0)
+            }
+            ColorMode::Pressure => {
+                let (i, j) = g.cell_of(p);
+                g.pressure[g.index(i, j)] / max_p
+            }
+        };
+        speed_color(value).to_linear().to_f32_array()
+    };
+    if let Some(VertexAttributeValues::Float32x3(positions)) =
+        mesh.attribute_mut(Mesh::ATTRIBUTE_POSITION)
+    {
+        for ((p, _), quad) in particles.iter().zip(positions.chunks_exact_mut(4)) {
+            for (v, (corner, _)) in quad.iter_mut().zip(CORNERS) {
+                *v = [p.0.x + corner[0] * size, p.0.y + corner[1] * size, 0.0];
+            }
+        }
+    }
+    if let Some(VertexAttributeValues::Float32x4(colors)) =
+        mesh.attribute_mut(Mesh::ATTRIBUTE_COLOR)
+    {
+        for ((p, v), quad) in particles.iter().zip(colors.chunks_exact_mut(4)) {
+            quad.fill(color_of(p.0, v.0));
+        }
+    }
 }
 
 fn sync_obstacles(

@@ -8,13 +8,39 @@ use crate::fluid::{
 use crate::input::{PointerState, SpawnSettings};
 use crate::render::{ColorMode, Overlay, PanelWidth, RenderSettings};
 use crate::sim::{SceneKind, scene::resonant_period};
+use bevy::camera::CameraOutputMode;
+use bevy::camera::visibility::RenderLayers;
 use bevy::prelude::*;
-use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
+use bevy::render::render_resource::BlendState;
+use bevy_egui::{
+    EguiContexts, EguiGlobalSettings, EguiPrimaryContextPass, PrimaryEguiContext, egui,
+};
 
 pub(crate) fn plugin(app: &mut App) {
     app.init_resource::<Rates>()
+        .add_systems(Startup, spawn_ui_camera)
         .add_systems(Update, measure_rates)
         .add_systems(EguiPrimaryContextPass, panel);
+}
+
+/// egui gets a camera of its own over the whole window, drawn after the tank: the tank camera's
+/// viewport leaves room for the panel, and egui must not be shifted by it.
+fn spawn_ui_camera(mut commands: Commands, mut egui: ResMut<EguiGlobalSettings>) {
+    egui.auto_create_primary_context = false;
+    commands.spawn((
+        PrimaryEguiContext,
+        Camera2d,
+        RenderLayers::none(),
+        Camera {
+            order: 1,
+            output_mode: CameraOutputMode::Write {
+                blend_state: Some(BlendState::ALPHA_BLENDING),
+                clear_color: ClearColorConfig::None,
+            },
+            clear_color: ClearColorConfig::Custom(Color::NONE),
+            ..default()
+        },
+    ));
 }
 
 /// Frame rate and fixed-step rate, smoothed over about a second.
