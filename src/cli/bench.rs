@@ -174,7 +174,7 @@ fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
 fn configs(quick: bool) -> Vec<Config> {
     let d = FluidSettings::default();
     let mut out = vec![Config {
-        label: "pcg 1e-3 (default)".into(),
+        label: "pcg 1e-2 (default)".into(),
         group: "solver",
         settings: d.clone(),
         resolution: 100,
@@ -198,7 +198,7 @@ fn configs(quick: bool) -> Vec<Config> {
             is_default: false,
         });
     }
-    let tols: &[f32] = if quick { &[1e-2] } else { &[1e-2, 1e-4, 1e-5] };
+    let tols: &[f32] = if quick { &[1e-3] } else { &[1e-3, 1e-4, 1e-5] };
     for &t in tols {
         out.push(Config {
             label: format!("pcg {t:.0e}"),
@@ -250,7 +250,7 @@ fn configs(quick: bool) -> Vec<Config> {
                 is_default: false,
             });
         }
-        for (label, cfl) in [("max CFL 1", 1.0), ("max CFL 5", 5.0)] {
+        for (label, cfl) in [("max CFL 1", 1.0), ("max CFL 2", 2.0)] {
             out.push(Config {
                 label: label.into(),
                 group: "substeps",
@@ -462,16 +462,19 @@ fn draw_stages<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(rows.len() + 1)
-        .x_label_formatter(&|x| {
-            let k = x.floor() as usize;
-            rows.get(k)
-                .filter(|_| (x - x.floor() - 0.5).abs() < 0.51 && x.fract() > 0.2)
-                .map(|r| format!("res {} ({} particles)", r.0, r.1))
-                .unwrap_or_default()
-        })
+        .x_labels(0)
         .y_desc("ms per step")
         .draw()
+        .map_err(|e| e.to_string())?;
+    // Each bar is labelled with its resolution, particle count and total above it.
+    chart
+        .draw_series(rows.iter().enumerate().map(|(k, r)| {
+            Text::new(
+                format!("res {}: {} particles, {:.1} ms", r.0, r.1, r.2.total()),
+                (k as f32 + 0.2, r.2.total() + top * 0.02),
+                ("sans-serif", 15).into_font(),
+            )
+        }))
         .map_err(|e| e.to_string())?;
     let names: Vec<&str> = StageTimes::default()
         .entries()
@@ -508,18 +511,37 @@ fn draw_stages<DB: DrawingBackend>(
     root.present().map_err(|e| e.to_string())
 }
 
-/// Draws one chart as both SVG and PNG.
-fn both(
-    out: &Path,
-    name: &str,
-    size: (u32, u32),
-    draw_svg: impl Fn(Draw<SVGBackend>) -> Result<(), String>,
-    draw_png: impl Fn(Draw<BitMapBackend>) -> Result<(), String>,
-) -> Result<(), String> {
-    let svg = out.join(format!("{name}.svg"));
-    draw_svg(&SVGBackend::new(&svg, size).into_drawing_area())?;
-    let png = out.join(format!("{name}.png"));
-    draw_png(&BitMapBackend::new(&png, size).into_drawing_area())
+/// A chart that can draw itself on any plotters backend.
+trait Chart {
+    fn draw<DB: DrawingBackend>(&self, root: Draw<DB>) -> Result<(), String>;
+}
+
+struct SpeedAccuracy<'a>(&'a [Config], &'a [Measured]);
+struct StepRates<'a>(&'a RateSeries, &'a RateSeries);
+struct Stages<'a>(&'a [(u32, usize, StageTimes)]);
+
+impl Chart for SpeedAccuracy<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: Draw<DB>) -> Result<(), String> {
+        draw_speed_accuracy(root, self.0, self.1)
+    }
+}
+
+impl Chart for StepRates<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: Draw<DB>) -> Result<(), String> {
+        draw_rates(root, self.0, self.1)
+    }
+}
+
+impl Chart for Stages<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: Draw<DB>) -> Result<(), String> {
+        draw_stages(root, self.0)
+    }
+}
+
+/// Draws one chart as both `name.svg` and `name.png`.
+fn both(out: &Path, name: &str, size: (u32, u32), chart: &impl Chart) -> Result<(), String> {
+    chart.draw(&SVGBackend::new(&out.join(format!("{name}.svg")), size).into_drawing_area())?;
+    chart.draw(&BitMapBackend::new(&out.join(format!("{name}.png")), size).into_drawing_area())
 }
 
 /// Runs the benchmark and writes its files; returns a summary for the terminal.
@@ -630,8 +652,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         &args.out,
         "speed_accuracy",
         (1400, 1000),
-        |r| draw_speed_accuracy(r, &configs, &measured),
-        |r| draw_speed_accuracy(r, &configs, &measured),
+        &SpeedAccuracy(&configs, &measured),
     )?;
 
     // Particles against step rate.
@@ -701,8 +722,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         &args.out,
         "particles_step_rate",
         (1400, 600),
-        |r| draw_rates(r, &grids, &modes),
-        |r| draw_rates(r, &grids, &modes),
+        &StepRates(&grids, &modes),
     )?;
 
     // Stage breakdown.
@@ -727,13 +747,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         bar.inc(1);
     }
     std::fs::write(args.out.join("stages.csv"), &stages_csv).map_err(|e| e.to_string())?;
-    both(
-        &args.out,
-        "stage_breakdown",
-        (1000, 700),
-        |r| draw_stages(r, &stages),
-        |r| draw_stages(r, &stages),
-    )?;
+    both(&args.out, "stage_breakdown", (1000, 700), &Stages(&stages))?;
 
     // Stability matrix.
     let mut rows = Vec::new();

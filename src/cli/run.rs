@@ -37,7 +37,7 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 50)]
     pub iterations: u32,
     /// PCG relative tolerance.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 1e-2)]
     pub tolerance: f32,
     /// PIC/FLIP blend (1 = pure FLIP).
     #[arg(long, default_value_t = 0.9)]

@@ -21,7 +21,7 @@ pub struct FluidSettings {
     pub sor_iterations: u32,
     /// SOR over-relaxation in (0, 2). Default: `1.9`.
     pub over_relaxation: f32,
-    /// PCG relative tolerance; lower is more incompressible and slower. Default: `1e-3`.
+    /// PCG relative tolerance; lower is more incompressible and slower. Default: `1e-2`.
     pub tolerance: f32,
     /// Particle separation passes per step; 0 switches separation off. Default: `2`.
     pub separation_iterations: u32,
@@ -34,7 +34,7 @@ pub struct FluidSettings {
     pub collisions: bool,
     /// Gravity strength, m/s². Default: `9.81`.
     pub gravity: f32,
-    /// Largest cell distance per sub-step before a step is split. Default: `2.0`.
+    /// Largest cell distance per sub-step before a step is split. Default: `5.0`.
     pub max_cfl: f32,
     /// Most sub-steps per fixed step. Default: `10`.
     pub max_substeps: u32,

@@ -4,7 +4,7 @@
 //! information and through thin walls of water. Bridson (*Fluid Simulation for Computer
 //! Graphics*, §3.2) picks the sub-step from the largest speed; here a step of `dt` is cut into
 //! `ceil(max_speed·dt / (max_cfl·h))` equal sub-steps, capped so a huge `dt` degrades instead of
-//! stalling. At the default 60 Hz the tank rarely needs more than one.
+//! stalling. At the default 60 Hz and `max_cfl` 5 the tank rarely needs more than one.
 
 /// Sub-steps needed for `dt` when the fastest thing moves at `max_speed` m/s on cells of size
 /// `cell_size`, between 1 and `max_substeps`.

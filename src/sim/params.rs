@@ -52,7 +52,8 @@ pub struct FluidParams {
     /// the tank. Default: `1.9`.
     pub over_relaxation: f32,
     /// Relative residual (max norm against the right-hand side) at which [`PressureSolver::Pcg`]
-    /// stops. Lower is more incompressible and slower. Default: `1e-3`.
+    /// stops. Lower is more incompressible and slower. At `1e-2` the tank keeps about 40× less
+    /// divergence than 50 SOR sweeps for about the same time (`flipbox bench`). Default: `1e-2`.
     pub tolerance: f32,
     /// Iteration cap for [`PressureSolver::Pcg`]. Default: `200`.
     pub max_iterations: u32,
@@ -66,7 +67,9 @@ pub struct FluidParams {
     /// faster but can jitter. Default: `1.0`.
     pub drift_stiffness: f32,
     /// Largest distance, in cells, any particle or obstacle may travel in one sub-step; a step is
-    /// split only when this is exceeded. Default: `2.0`.
+    /// split only when this is exceeded. FLIP tolerates about 5 (Bridson, §7): separation and
+    /// collisions keep fast particles out of solids, and the benchmark shows the same volume,
+    /// still-water and dam-break errors at 5 as at 1, for a third of the sub-steps. Default: `5.0`.
     pub max_cfl: f32,
     /// Cap on sub-steps per step, so a huge `dt` degrades rather than stalls. Default: `10`.
     pub max_substeps: u32,
@@ -87,12 +90,12 @@ impl Default for FluidParams {
             solver: PressureSolver::Pcg,
             sor_iterations: 50,
             over_relaxation: 1.9,
-            tolerance: 1e-3,
+            tolerance: 1e-2,
             max_iterations: 200,
             separation_iterations: 2,
             drift_compensation: true,
             drift_stiffness: 1.0,
-            max_cfl: 2.0,
+            max_cfl: 5.0,
             max_substeps: 10,
             fluid_solve: true,
             collisions: true,

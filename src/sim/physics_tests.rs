@@ -100,7 +100,7 @@ fn sor_with_few_iterations_leaves_more_divergence_than_pcg() {
 
 #[test]
 fn fast_obstacle_through_water_leaks_nothing() {
-    let mut sim = scene(SceneKind::Tank, 50);
+    let mut sim = scene(SceneKind::Tank, 100);
     sim.obstacles[0].position = Vec2::new(0.3, 1.0);
     sim.obstacles[0].velocity = Vec2::new(10.0, 0.0);
     let before: f32 = sim.positions.iter().map(|p| p.x).sum();
@@ -253,11 +253,17 @@ fn stability_matrix_keeps_defaults_bounded_and_flags_bad_settings() {
     println!("{}", table(&rows));
     let row = |c: StabilityCase| *rows.iter().find(|r| r.case == c).unwrap();
     for r in &rows {
-        // Whatever the setting, the state is never corrupted: no NaN, nothing inside a solid.
+        // Whatever the setting, the state is never corrupted: no NaN, nothing inside a solid,
+        // speeds bounded (a wall moving at v can throw water at up to about 2v).
         assert!(!r.nan, "{}: NaN", r.case.label());
         assert_eq!(r.leaks, 0, "{}: leaks", r.case.label());
+        let drag: f32 = if r.case == StabilityCase::FastObstacle {
+            20.0
+        } else {
+            4.0
+        };
         assert!(
-            r.max_speed < 40.0,
+            r.max_speed < 3.0 * drag.max(10.0),
             "{}: max speed {}",
             r.case.label(),
             r.max_speed

@@ -349,6 +349,24 @@ mod tests {
     use super::super::parallel::Serial;
     use super::*;
 
+    fn splat(
+        grid: &mut MacGrid,
+        positions: &[Vec2],
+        velocities: &[Vec2],
+        affine: &[Mat2],
+        transfer: Transfer,
+    ) {
+        particles_to_grid(
+            grid,
+            &mut SplatBuffers::default(),
+            positions,
+            velocities,
+            affine,
+            transfer,
+            &Serial,
+        );
+    }
+
     fn block(grid: &MacGrid, spacing: f32) -> Vec<Vec2> {
         let mut out = Vec::new();
         let (lo, hi) = (grid.interior_min() + spacing * 0.5, grid.interior_max());
@@ -373,15 +391,7 @@ mod tests {
             for flip_ratio in [0.0, 0.9, 1.0] {
                 let mut velocities = vec![flow; positions.len()];
                 let mut affine = vec![Mat2::ZERO; positions.len()];
-                particles_to_grid(
-                    &mut grid,
-                    &mut SplatBuffers::default(),
-                    &positions,
-                    &velocities,
-                    &affine,
-                    transfer,
-                    &Serial,
-                );
+                splat(&mut grid, &positions, &velocities, &affine, transfer);
                 // Only interior faces away from walls carry the flow; walls carry zero.
                 let c = grid.index(8, 8);
                 assert!((grid.u[c] - flow.x).abs() < 1e-5);
@@ -436,15 +446,7 @@ mod tests {
                 .map(|_| Mat2::from_cols(Vec2::new(0.0, omega), Vec2::new(-omega, 0.0)))
                 .collect();
             for _ in 0..20 {
-                particles_to_grid(
-                    &mut grid,
-                    &mut SplatBuffers::default(),
-                    &positions,
-                    &velocities,
-                    &affine,
-                    transfer,
-                    &Serial,
-                );
+                splat(&mut grid, &positions, &velocities, &affine, transfer);
                 grid_to_particles(
                     &grid,
                     &positions,
