@@ -20,6 +20,7 @@ use bevy::mesh::{Indices, PrimitiveTopology, VertexAttributeValues};
 use bevy::prelude::*;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use bevy::sprite_render::AlphaMode2d;
+use bevy::tasks::{ComputeTaskPool, TaskPool};
 use bevy::window::PrimaryWindow;
 
 /// The soft disc every particle quad uses.
@@ -221,14 +222,15 @@ fn spawn_particle_mesh(
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<ColorMaterial>>,
 ) {
+    // One invisible quad until the scene loads: an empty mesh upsets Bevy's vertex slab allocator.
     let mut mesh = Mesh::new(
         PrimitiveTopology::TriangleList,
         RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
     );
-    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, Vec::<[f32; 3]>::new());
-    mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, Vec::<[f32; 2]>::new());
-    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, Vec::<[f32; 4]>::new());
-    mesh.insert_indices(Indices::U32(Vec::new()));
+    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3]; 4]);
+    mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, CORNERS.map(|c| c.1).to_vec());
+    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, vec![[0.0f32; 4]; 4]);
+    mesh.insert_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]));
     commands.spawn((
         ParticleMesh,
         Mesh2d(meshes.add(mesh)),
@@ -250,6 +252,29 @@ const CORNERS: [([f32; 2], [f32; 2]); 4] = [
     ([0.5, 0.5], [1.0, 0.0]),
     ([-0.5, 0.5], [0.0, 0.0]),
 ];
+
+/// Particles per parallel job when refilling the mesh.
+const QUADS_PER_JOB: usize = 4096;
+
+/// Writes one quad per particle of `data` into `positions` and `colors` (4 vertices each).
+fn write_quads(
+    data: &[(Vec2, Vec2)],
+    size: f32,
+    positions: &mut [[f32; 3]],
+    colors: &mut [[f32; 4]],
+    color_of: &(impl Fn(Vec2, Vec2) -> [f32; 4] + Sync),
+) {
+    for ((&(p, v), pq), cq) in data
+        .iter()
+        .zip(positions.chunks_exact_mut(4))
+        .zip(colors.chunks_exact_mut(4))
+    {
+        for (vertex, (corner, _)) in pq.iter_mut().zip(CORNERS) {
+            *vertex = [p.x + corner[0] * size, p.y + corner[1] * size, 0.0];
+        }
+        cq.fill(color_of(p, v));
+    }
+}
 
 fn update_particle_mesh(
     particles: Query<(&Position, &Velocity), With<Particle>>,
@@ -273,26 +298,37 @@ fn update_particle_mesh(
         .map(|&c| g.pressure[c as usize])
         .fold(1e-9f32, f32::max);
     let inv_speed = 1.0 / settings.max_speed.max(1e-3);
-    let n = particles.iter().len();
+    // At least one (invisible) quad: an empty mesh upsets Bevy's vertex slab allocator.
+    let data: Vec<(Vec2, Vec2)> = particles.iter().map(|(p, v)| (p.0, v.0)).collect();
+    let quads = data.len().max(1);
 
-    // Vertex count follows the particle count; UVs and indices only change with it.
-    let resized = match mesh.attribute(Mesh::ATTRIBUTE_POSITION) {
-        Some(a) => a.len() != 4 * n,
-        None => true,
+    // Take the buffers out of the mesh to refill them in place; UVs and indices only change with
+    // the particle count.
+    let mut positions = match mesh.remove_attribute(Mesh::ATTRIBUTE_POSITION) {
+        Some(VertexAttributeValues::Float32x3(v)) => v,
+        _ => Vec::new(),
     };
-    if resized {
-        mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3]; 4 * n]);
-        mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, vec![[0.0f32; 4]; 4 * n]);
+    let mut colors = match mesh.remove_attribute(Mesh::ATTRIBUTE_COLOR) {
+        Some(VertexAttributeValues::Float32x4(v)) => v,
+        _ => Vec::new(),
+    };
+    if positions.len() != 4 * quads {
+        positions.resize(4 * quads, [0.0; 3]);
+        colors.resize(4 * quads, [0.0; 4]);
         mesh.insert_attribute(
             Mesh::ATTRIBUTE_UV_0,
-            (0..n)
+            (0..quads)
                 .flat_map(|_| CORNERS.map(|c| c.1))
                 .collect::<Vec<_>>(),
         );
-        let indices = (0..n as u32)
+        let indices = (0..quads as u32)
             .flat_map(|k| [0, 1, 2, 0, 2, 3].map(|i| 4 * k + i))
             .collect();
         mesh.insert_indices(Indices::U32(indices));
+    }
+    if data.is_empty() {
+        positions.fill([0.0; 3]);
+        colors.fill([0.0; 4]);
     }
     let color_of = |p: Vec2, v: Vec2| {
         let value = match settings.color_mode {
@@ -308,22 +344,21 @@ fn update_particle_mesh(
         };
         speed_color(value).to_linear().to_f32_array()
     };
-    if let Some(VertexAttributeValues::Float32x3(positions)) =
-        mesh.attribute_mut(Mesh::ATTRIBUTE_POSITION)
-    {
-        for ((p, _), quad) in particles.iter().zip(positions.chunks_exact_mut(4)) {
-            for (v, (corner, _)) in quad.iter_mut().zip(CORNERS) {
-                *v = [p.0.x + corner[0] * size, p.0.y + corner[1] * size, 0.0];
-            }
+    // One pass over chunks of particles, in parallel on the compute pool.
+    let (data, color_of) = (&data, &color_of);
+    ComputeTaskPool::get_or_init(TaskPool::default).scope(|s| {
+        let chunks = positions
+            .chunks_mut(4 * QUADS_PER_JOB)
+            .zip(colors.chunks_mut(4 * QUADS_PER_JOB));
+        for (k, (pos, col)) in chunks.enumerate() {
+            let first = k * QUADS_PER_JOB;
+            s.spawn(async move {
+                write_quads(&data[first.min(data.len())..], size, pos, col, color_of)
+            });
         }
-    }
-    if let Some(VertexAttributeValues::Float32x4(colors)) =
-        mesh.attribute_mut(Mesh::ATTRIBUTE_COLOR)
-    {
-        for ((p, v), quad) in particles.iter().zip(colors.chunks_exact_mut(4)) {
-            quad.fill(color_of(p.0, v.0));
-        }
-    }
+    });
+    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, positions);
+    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, colors);
 }
 
 fn sync_obstacles(
