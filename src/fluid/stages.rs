@@ -110,11 +110,6 @@ pub fn particle_slices<R>(
     out
 }
 
-/// The obstacles as a plain slice of the core's type.
-fn obstacle_slice<'a>(query: &'a mut Query<&mut ObstacleBody>) -> Vec<Mut<'a, ObstacleBody>> {
-    query.iter_mut().collect()
-}
-
 fn prepare_params(
     settings: Res<FluidSettings>,
     slosh: Res<SloshSettings>,
@@ -212,7 +207,7 @@ fn integrate(
             &TaskPoolExecutor,
         )
     });
-    for (mut body, moved) in obstacle_slice(&mut obstacles).into_iter().zip(solids) {
+    for (mut body, moved) in obstacles.iter_mut().zip(solids) {
         body.0 = moved;
     }
     plan.times.integrate += ms(t);

@@ -132,16 +132,6 @@ pub fn collide_particles(
     }
 }
 
-/// Only keeps particles inside the tank (the "collisions off" comparison mode).
-pub fn clamp_to_tank(
-    positions: &mut [Vec2],
-    velocities: &mut [Vec2],
-    tank: Tank,
-    stop_at_walls: bool,
-) {
-    collide_particles(positions, velocities, &[], tank, 0.0, stop_at_walls);
-}
-
 /// Particles inside an obstacle or outside the tank: should always be zero.
 pub fn count_leaks(positions: &[Vec2], obstacles: &[Obstacle], tank: Tank) -> usize {
     // A small slack absorbs float rounding of the surface projection.

@@ -206,18 +206,6 @@ impl MacGrid {
         self.u[c + 1] - self.u[c] + self.v[c + self.nx] - self.v[c]
     }
 
-    /// Bilinear sample of the `u` field at `p` (no masking).
-    pub fn sample_u(&self, p: Vec2) -> f32 {
-        let (idx, w) = self.stencil(p, Vec2::new(0.0, 0.5));
-        idx.iter().zip(w).map(|(&c, w)| self.u[c] * w).sum()
-    }
-
-    /// Bilinear sample of the `v` field at `p` (no masking).
-    pub fn sample_v(&self, p: Vec2) -> f32 {
-        let (idx, w) = self.stencil(p, Vec2::new(0.5, 0.0));
-        idx.iter().zip(w).map(|(&c, w)| self.v[c] * w).sum()
-    }
-
     /// The four grid nodes around `p` on a lattice shifted by `offset` cells, with their bilinear
     /// weights, ordered `(i, j), (i+1, j), (i, j+1), (i+1, j+1)`.
     #[inline]

@@ -78,27 +78,24 @@ pub fn split_at_bounds<'a, T>(mut slice: &'a mut [T], bounds: &[usize]) -> Vec<&
     out
 }
 
-/// Runs `f(chunk_index, first_item_index, pieces…)` over [`CHUNKS`] contiguous chunks of three
-/// parallel slices.
-pub fn for_chunks3<A: Send, B: Send, C: Send>(
+/// Runs `f(first_item_index, a_chunk, b_chunk)` over [`CHUNKS`] contiguous chunks of two
+/// parallel slices of equal length.
+pub fn for_chunks2<A: Send, B: Send>(
     exec: &impl Executor,
     a: &mut [A],
     b: &mut [B],
-    c: &mut [C],
-    f: impl Fn(usize, usize, &mut [A], &mut [B], &mut [C]) + Sync,
+    f: impl Fn(usize, &mut [A], &mut [B]) + Sync,
 ) {
-    let n = a.len();
-    debug_assert!(b.len() == n && c.len() == n);
-    let bounds = chunk_bounds(n);
+    debug_assert_eq!(a.len(), b.len());
+    let bounds = chunk_bounds(a.len());
     let f = &f;
     let jobs: Vec<Job> = split_at_bounds(a, &bounds)
         .into_iter()
         .zip(split_at_bounds(b, &bounds))
-        .zip(split_at_bounds(c, &bounds))
         .enumerate()
-        .map(|(k, ((a, b), c))| {
+        .map(|(k, (a, b))| {
             let start = bounds[k];
-            Box::new(move || f(k, start, a, b, c)) as Job
+            Box::new(move || f(start, a, b)) as Job
         })
         .collect();
     exec.run(jobs);
@@ -117,21 +114,14 @@ mod tests {
             assert!(b.windows(2).all(|w| w[0] <= w[1]));
             let mut x = vec![0u32; n];
             let mut y = vec![0u32; n];
-            let mut z = vec![0u32; n];
             let calls = AtomicUsize::new(0);
-            for_chunks3(
-                &ScopedThreads,
-                &mut x,
-                &mut y,
-                &mut z,
-                |_, start, a, b, _| {
-                    calls.fetch_add(1, Ordering::Relaxed);
-                    for (i, (a, b)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
-                        *a += 1;
-                        *b = (start + i) as u32;
-                    }
-                },
-            );
+            for_chunks2(&ScopedThreads, &mut x, &mut y, |start, a, b| {
+                calls.fetch_add(1, Ordering::Relaxed);
+                for (i, (a, b)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+                    *a += 1;
+                    *b = (start + i) as u32;
+                }
+            });
             assert_eq!(calls.load(Ordering::Relaxed), CHUNKS);
             assert!(x.iter().all(|&v| v == 1));
             assert!(y.iter().enumerate().all(|(i, &v)| v == i as u32));

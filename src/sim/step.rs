@@ -9,7 +9,7 @@
 //! [`Simulation`](super::Simulation) runs the same functions in the same order for headless use.
 //! Results never depend on the executor.
 
-use super::parallel::{Executor, Job, chunk_bounds, split_at_bounds};
+use super::parallel::{Executor, for_chunks2};
 use super::transfer::SplatBuffers;
 use super::{
     FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank,
@@ -86,28 +86,6 @@ pub fn max_speed(velocities: &[Vec2], obstacles: &[Obstacle], gravity: Vec2, dt:
     particles.max(solids) + gravity.length() * dt
 }
 
-/// Runs `f` on [`CHUNKS`](super::parallel::CHUNKS) chunks of positions and velocities, with each
-/// chunk's first index.
-fn for_particle_chunks(
-    exec: &impl Executor,
-    positions: &mut [Vec2],
-    velocities: &mut [Vec2],
-    f: impl Fn(usize, &mut [Vec2], &mut [Vec2]) + Sync,
-) {
-    let bounds = chunk_bounds(positions.len());
-    let f = &f;
-    let jobs: Vec<Job> = split_at_bounds(positions, &bounds)
-        .into_iter()
-        .zip(split_at_bounds(velocities, &bounds))
-        .enumerate()
-        .map(|(k, (p, v))| {
-            let start = bounds[k];
-            Box::new(move || f(start, p, v)) as Job
-        })
-        .collect();
-    exec.run(jobs);
-}
-
 /// Stage 1: advection with the last projected velocity, then gravity; obstacles move by their
 /// velocity.
 ///
@@ -132,7 +110,7 @@ pub fn integrate(
     let dv = params.gravity * dt;
     state.start_positions.clear();
     if params.fluid_solve {
-        for_particle_chunks(exec, positions, velocities, |_, pos, vel| {
+        for_chunks2(exec, positions, velocities, |_, pos, vel| {
             for (p, v) in pos.iter_mut().zip(vel.iter_mut()) {
                 *p += *v * dt;
                 *v += dv;
@@ -195,7 +173,7 @@ pub fn collide(
     let solids: &[Obstacle] = if params.collisions { obstacles } else { &[] };
     let reach = if params.collisions { radius } else { 0.0 };
     let start = &state.start_positions;
-    for_particle_chunks(exec, positions, velocities, |first, pos, vel| {
+    for_chunks2(exec, positions, velocities, |first, pos, vel| {
         boundary::collide_particles(pos, vel, solids, tank, reach, stop_at_walls);
         if start.len() >= first + pos.len() && dt > 0.0 {
             // Corrections may only take energy out: the implied velocity is capped at the speed
