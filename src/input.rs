@@ -19,7 +19,19 @@ use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_input};
 
-pub(crate) fn plugin(app: &mut App) {
+/// Mouse and keys → [`FluidInput`], [`StepControl`], [`SceneSettings`] and [`SloshSettings`].
+/// Needs Bevy's `InputPlugin` and bevy_egui's `EguiWantsInput` (the panel claims the pointer and
+/// keyboard when it wants them); without a window, [`PointerState::world`] is left to whoever
+/// sets it, which is how the headless tests point.
+pub struct SandboxInputPlugin;
+
+impl Plugin for SandboxInputPlugin {
+    fn build(&self, app: &mut App) {
+        plugin(app);
+    }
+}
+
+fn plugin(app: &mut App) {
     app.init_resource::<PointerState>()
         .init_resource::<SpawnSettings>()
         .add_systems(
@@ -72,14 +84,15 @@ fn track_cursor(
     mut pointer: ResMut<PointerState>,
     mut input: ResMut<FluidInput>,
 ) {
-    let world = (|| {
-        let cursor = window.single().ok()?.cursor_position()?;
-        let (camera, transform) = camera.single().ok()?;
-        camera.viewport_to_world_2d(transform, cursor).ok()
-    })();
-    pointer.world = world;
+    if let Ok(window) = window.single() {
+        pointer.world = (|| {
+            let cursor = window.cursor_position()?;
+            let (camera, transform) = camera.single().ok()?;
+            camera.viewport_to_world_2d(transform, cursor).ok()
+        })();
+    }
     if input.dragged.is_some() {
-        input.drag_target = world.or(input.drag_target);
+        input.drag_target = pointer.world.or(input.drag_target);
     }
 }
 

@@ -16,11 +16,13 @@
 //! - [`fluid`]: [`fluid::FluidPlugin`], particles and obstacles as entities, the stages as
 //!   chained systems in `FixedUpdate`; runs under `MinimalPlugins`.
 //! - [`sandbox`]: [`sandbox::SandboxPlugin`], the window: sprites, input, egui panel.
+//! - [`pacing`]: how far one frame may catch up, so heavy scenes slow down instead of freezing.
 //! - [`cli`]: the headless `run` subcommand.
 
 pub mod cli;
 pub mod fluid;
 pub mod input;
+pub mod pacing;
 pub mod render;
 pub mod sandbox;
 pub mod sim;

@@ -28,9 +28,10 @@ fn main() -> ExitCode {
             }
         },
         Some(Command::RenderBench(a)) => {
-            let r = flipbox::sandbox::render_bench(a.scene, a.res, a.frames, !a.paused);
+            let r =
+                flipbox::sandbox::render_bench(a.scene, a.res, a.frames, !a.paused, !a.no_pacing);
             println!(
-                "{} particles, {} frames in {:.2} s: {:.1} FPS; {} fixed steps ({:.1}/s, physics {}); adapter {}",
+                "{} particles, {} frames in {:.2} s: {:.1} FPS; {} fixed steps ({:.1}/s, physics {}, pacing {}); adapter {}",
                 r.particles,
                 r.frames,
                 r.seconds,
@@ -38,6 +39,7 @@ fn main() -> ExitCode {
                 r.steps,
                 r.steps as f64 / r.seconds.max(1e-9),
                 if r.physics { "on" } else { "off" },
+                if r.pacing { "on" } else { "off" },
                 r.adapter
             );
             ExitCode::SUCCESS

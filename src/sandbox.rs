@@ -15,8 +15,9 @@ impl Plugin for SandboxPlugin {
     fn build(&self, app: &mut App) {
         app.add_plugins((FluidPlugin::default(), EguiPlugin::default()));
         crate::render::plugin(app);
-        crate::input::plugin(app);
+        app.add_plugins(crate::input::SandboxInputPlugin);
         crate::ui::plugin(app);
+        app.add_plugins(crate::pacing::PacingPlugin);
     }
 }
 
@@ -88,6 +89,8 @@ pub struct RenderReport {
     pub steps: u64,
     /// Whether physics ran.
     pub physics: bool,
+    /// Whether frame pacing capped the catch-up steps.
+    pub pacing: bool,
     /// The GPU adapter, as wgpu names it.
     pub adapter: String,
 }
@@ -108,9 +111,15 @@ struct BenchPlan {
 }
 
 /// Renders `scene` into a 1600×900 offscreen image for `frames` frames (after a warm-up), with
-/// or without physics, and reports the frame rate: the sandbox's drawing without a window, for
-/// GPUs on machines with no display.
-pub fn render_bench(scene: SceneKind, resolution: u32, frames: u32, physics: bool) -> RenderReport {
+/// or without physics and frame pacing, and reports the frame rate: the sandbox's drawing
+/// without a window, for GPUs on machines with no display.
+pub fn render_bench(
+    scene: SceneKind,
+    resolution: u32,
+    frames: u32,
+    physics: bool,
+    pacing: bool,
+) -> RenderReport {
     use bevy::app::ScheduleRunnerPlugin;
     use bevy::camera::RenderTarget;
     use bevy::render::render_resource::TextureFormat;
@@ -119,6 +128,7 @@ pub fn render_bench(scene: SceneKind, resolution: u32, frames: u32, physics: boo
 
     let sink = std::sync::Arc::new(std::sync::Mutex::new(RenderReport {
         physics,
+        pacing,
         ..default()
     }));
     let mut app = App::new();
@@ -147,6 +157,11 @@ pub fn render_bench(scene: SceneKind, resolution: u32, frames: u32, physics: boo
     })
     .insert_resource(ReportSink(sink.clone()));
     crate::render::plugin(&mut app);
+    app.add_plugins(crate::pacing::PacingPlugin)
+        .insert_resource(crate::pacing::PacingSettings {
+            enabled: pacing,
+            ..default()
+        });
     app.add_systems(
         PostStartup,
         |mut commands: Commands,

@@ -6,6 +6,7 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use common::*;
 use flipbox::fluid::{FluidGrid, ObstacleBody};
+use flipbox::pacing::{Pacing, PacingPlugin, PacingSettings};
 use flipbox::prelude::*;
 use flipbox::sim::{SceneConfig, Simulation};
 use std::collections::BTreeMap;
@@ -94,4 +95,64 @@ fn five_fps_catches_up_and_one_second_frames_slow_down_gracefully() {
     let o = world.query::<&ObstacleBody>().single(world).unwrap().0;
     let tank = world.resource::<FluidGrid>().0.tank;
     assert!(o.position.is_finite() && tank.contains(o.position));
+}
+
+/// A headless app with frame pacing, protecting `min_fps`.
+fn paced_app(scene: SceneKind, resolution: u32, fps: f64, min_fps: f32) -> App {
+    app_with(scene, resolution, fps, |app| {
+        app.add_plugins(PacingPlugin)
+            .insert_resource(PacingSettings {
+                enabled: true,
+                min_fps,
+            });
+    })
+}
+
+#[test]
+fn pacing_runs_one_step_a_frame_when_a_step_exceeds_the_frame_budget() {
+    // 240 FPS leaves about 4 ms a frame; a 25,752-particle step costs more than that on any
+    // machine this runs on, so one-second frames get one step each (plus at most one carried
+    // over) instead of Bevy's 15: slow motion, not a frozen window.
+    let mut app = paced_app(SceneKind::Tank, 100, 1.0, 240.0);
+    app.update();
+    app.update();
+    for _ in 0..4 {
+        let before = steps(&app);
+        app.update();
+        let ran = steps(&app) - before;
+        assert!((1..=2).contains(&ran), "{ran} steps in one frame");
+    }
+    let pacing = *app.world().resource::<Pacing>();
+    assert!(pacing.limiting && pacing.max_steps == 1, "{pacing:?}");
+    assert!(pacing.step_ms > 0.0, "{pacing:?}");
+    let d = last(&app);
+    assert!(!d.has_nan() && d.leaks == 0, "{d:?}");
+}
+
+#[test]
+fn pacing_lets_cheap_steps_keep_real_time() {
+    // 200 ms frames with cheap steps: 12 steps each, as without pacing.
+    let mut app = paced_app(SceneKind::Tank, 24, 5.0, 30.0);
+    let start = steps(&app);
+    for frame in 1..=6u64 {
+        app.update();
+        let n = steps(&app) - start;
+        assert!(
+            n + 1 >= 12 * frame && n <= 12 * frame,
+            "{n} steps after {frame} frames"
+        );
+    }
+    // With a budget of a whole second, one-second frames get Bevy's full 15.
+    app.insert_resource(PacingSettings {
+        enabled: true,
+        min_fps: 1.0,
+    });
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs(1)));
+    for _ in 0..3 {
+        let before = steps(&app);
+        app.update();
+        let ran = steps(&app) - before;
+        assert!((14..=16).contains(&ran), "{ran} steps in one frame");
+    }
+    assert!(!app.world().resource::<Pacing>().limiting);
 }

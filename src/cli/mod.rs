@@ -92,4 +92,7 @@ pub struct RenderBenchArgs {
     /// Draw only: pause the physics.
     #[arg(long)]
     pub paused: bool,
+    /// Let the fixed loop catch up as far as Bevy allows (15 steps a frame) instead of pacing it.
+    #[arg(long)]
+    pub no_pacing: bool,
 }

@@ -1,26 +1,19 @@
 //! Drawing: particles as soft-edged round quads, obstacles as filled circles, the tank outline, an
 //! optional cell-type/pressure overlay and the gravity arrow.
 //!
-//! All particles are one dynamic mesh: a textured quad (the soft disc) per particle, rewritten in
-//! place each frame from the particles' positions and velocities, drawn in one draw call. Bevy's
-//! batched sprites were tried first: every sprite entity costs transform propagation, visibility,
-//! extraction and batching each frame, which held 25,752 particles at 135 FPS but 106,908 at only
-//! 25 FPS on an H100 (the CPU side, not the GPU, was the limit). The mesh keeps particles free of
-//! render components, so the headless simulation's table stays small too.
+//! Particles are drawn by [`particles`], in one draw call. The camera keeps the tank's aspect
+//! ratio beside the egui panel on any window size.
 
-use crate::fluid::{
-    ActiveParams, FluidGrid, FluidSettings, ObstacleBody, Particle, Position, SloshSettings,
-    Velocity,
-};
-use crate::sim::CellType;
+mod particles;
+
+pub use particles::{ParticleMaterial, water_color};
+
+use crate::fluid::{ActiveParams, FluidGrid, FluidSettings, ObstacleBody, SloshSettings};
+use crate::sim::{CellType, MacGrid};
 use bevy::asset::{RenderAssetUsages, uuid_handle};
-use bevy::camera::visibility::NoFrustumCulling;
 use bevy::camera::{ScalingMode, Viewport};
-use bevy::mesh::{Indices, PrimitiveTopology, VertexAttributeValues};
 use bevy::prelude::*;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
-use bevy::sprite_render::AlphaMode2d;
-use bevy::tasks::{ComputeTaskPool, TaskPool};
 use bevy::window::PrimaryWindow;
 
 /// The soft disc every particle quad uses.
@@ -29,22 +22,15 @@ pub const PARTICLE_IMAGE: Handle<Image> = uuid_handle!("4f0c3c51-2a5b-4b5e-9a47-
 const DISC_SIZE: u32 = 32;
 
 pub(crate) fn plugin(app: &mut App) {
+    particles::plugin(app);
     app.init_resource::<RenderSettings>()
         .init_resource::<PanelWidth>()
-        .add_systems(
-            Startup,
-            (
-                make_disc_image,
-                spawn_camera,
-                spawn_overlay,
-                spawn_particle_mesh,
-            ),
-        )
+        .add_systems(Startup, (make_disc_image, spawn_camera, spawn_overlay))
         .add_systems(
             PostUpdate,
             (
                 fit_camera,
-                update_particle_mesh,
+                particles::update_particle_buffer,
                 sync_obstacles,
                 update_overlay,
                 draw_tank,
@@ -199,168 +185,6 @@ fn fit_camera(
     transform.translation = (size * 0.5).extend(transform.translation.z);
 }
 
-/// Water blue at rest to foam white at speed.
-pub fn speed_color(t: f32) -> Color {
-    let t = t.clamp(0.0, 1.0);
-    let deep = Vec3::new(0.05, 0.30, 0.80);
-    let light = Vec3::new(0.35, 0.75, 1.0);
-    let foam = Vec3::new(0.95, 0.98, 1.0);
-    let c = if t < 0.5 {
-        deep.lerp(light, t * 2.0)
-    } else {
-        light.lerp(foam, (t - 0.5) * 2.0)
-    };
-    Color::srgb(c.x, c.y, c.z)
-}
-
-/// Marks the mesh that draws every particle.
-#[derive(Component)]
-struct ParticleMesh;
-
-fn spawn_particle_mesh(
-    mut commands: Commands,
-    mut meshes: ResMut<Assets<Mesh>>,
-    mut materials: ResMut<Assets<ColorMaterial>>,
-) {
-    // One invisible quad until the scene loads: an empty mesh upsets Bevy's vertex slab allocator.
-    let mut mesh = Mesh::new(
-        PrimitiveTopology::TriangleList,
-        RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
-    );
-    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3]; 4]);
-    mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, CORNERS.map(|c| c.1).to_vec());
-    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, vec![[0.0f32; 4]; 4]);
-    mesh.insert_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]));
-    commands.spawn((
-        ParticleMesh,
-        Mesh2d(meshes.add(mesh)),
-        MeshMaterial2d(materials.add(ColorMaterial {
-            texture: Some(PARTICLE_IMAGE),
-            alpha_mode: AlphaMode2d::Blend,
-            ..ColorMaterial::from_color(Color::WHITE)
-        })),
-        Transform::default(),
-        // The mesh changes every frame; its spawn-time bounds would cull it wrongly.
-        NoFrustumCulling,
-    ));
-}
-
-/// Corners of a particle quad, counter-clockwise, with their texture coordinates.
-const CORNERS: [([f32; 2], [f32; 2]); 4] = [
-    ([-0.5, -0.5], [0.0, 1.0]),
-    ([0.5, -0.5], [1.0, 1.0]),
-    ([0.5, 0.5], [1.0, 0.0]),
-    ([-0.5, 0.5], [0.0, 0.0]),
-];
-
-/// Particles per parallel job when refilling the mesh.
-const QUADS_PER_JOB: usize = 4096;
-
-/// Writes one quad per particle of `data` into `positions` and `colors` (4 vertices each).
-fn write_quads(
-    data: &[(Vec2, Vec2)],
-    size: f32,
-    positions: &mut [[f32; 3]],
-    colors: &mut [[f32; 4]],
-    color_of: &(impl Fn(Vec2, Vec2) -> [f32; 4] + Sync),
-) {
-    for ((&(p, v), pq), cq) in data
-        .iter()
-        .zip(positions.chunks_exact_mut(4))
-        .zip(colors.chunks_exact_mut(4))
-    {
-        for (vertex, (corner, _)) in pq.iter_mut().zip(CORNERS) {
-            *vertex = [p.x + corner[0] * size, p.y + corner[1] * size, 0.0];
-        }
-        cq.fill(color_of(p, v));
-    }
-}
-
-fn update_particle_mesh(
-    particles: Query<(&Position, &Velocity), With<Particle>>,
-    mesh: Query<&Mesh2d, With<ParticleMesh>>,
-    mut meshes: ResMut<Assets<Mesh>>,
-    grid: Option<Res<FluidGrid>>,
-    settings: Res<RenderSettings>,
-) {
-    let (Some(grid), Ok(handle)) = (grid, mesh.single()) else {
-        return;
-    };
-    let Some(mut mesh) = meshes.get_mut(&handle.0) else {
-        return;
-    };
-    let state = &grid.0;
-    let g = &state.grid;
-    let size = 2.0 * state.particle_radius * settings.sprite_scale;
-    let max_p = g
-        .fluid_cells
-        .iter()
-        .map(|&c| g.pressure[c as usize])
-        .fold(1e-9f32, f32::max);
-    let inv_speed = 1.0 / settings.max_speed.max(1e-3);
-    // At least one (invisible) quad: an empty mesh upsets Bevy's vertex slab allocator.
-    let data: Vec<(Vec2, Vec2)> = particles.iter().map(|(p, v)| (p.0, v.0)).collect();
-    let quads = data.len().max(1);
-
-    // Take the buffers out of the mesh to refill them in place; UVs and indices only change with
-    // the particle count.
-    let mut positions = match mesh.remove_attribute(Mesh::ATTRIBUTE_POSITION) {
-        Some(VertexAttributeValues::Float32x3(v)) => v,
-        _ => Vec::new(),
-    };
-    let mut colors = match mesh.remove_attribute(Mesh::ATTRIBUTE_COLOR) {
-        Some(VertexAttributeValues::Float32x4(v)) => v,
-        _ => Vec::new(),
-    };
-    if positions.len() != 4 * quads {
-        positions.resize(4 * quads, [0.0; 3]);
-        colors.resize(4 * quads, [0.0; 4]);
-        mesh.insert_attribute(
-            Mesh::ATTRIBUTE_UV_0,
-            (0..quads)
-                .flat_map(|_| CORNERS.map(|c| c.1))
-                .collect::<Vec<_>>(),
-        );
-        let indices = (0..quads as u32)
-            .flat_map(|k| [0, 1, 2, 0, 2, 3].map(|i| 4 * k + i))
-            .collect();
-        mesh.insert_indices(Indices::U32(indices));
-    }
-    if data.is_empty() {
-        positions.fill([0.0; 3]);
-        colors.fill([0.0; 4]);
-    }
-    let color_of = |p: Vec2, v: Vec2| {
-        let value = match settings.color_mode {
-            ColorMode::Speed => v.length() * inv_speed,
-            ColorMode::Density => {
-                let (i, j) = g.cell_of(p);
-                (g.density[g.index(i, j)] / g.rest_density - 0.5).clamp(0.0, 1.0)
-            }
-            ColorMode::Pressure => {
-                let (i, j) = g.cell_of(p);
-                g.pressure[g.index(i, j)] / max_p
-            }
-        };
-        speed_color(value).to_linear().to_f32_array()
-    };
-    // One pass over chunks of particles, in parallel on the compute pool.
-    let (data, color_of) = (&data, &color_of);
-    ComputeTaskPool::get_or_init(TaskPool::default).scope(|s| {
-        let chunks = positions
-            .chunks_mut(4 * QUADS_PER_JOB)
-            .zip(colors.chunks_mut(4 * QUADS_PER_JOB));
-        for (k, (pos, col)) in chunks.enumerate() {
-            let first = k * QUADS_PER_JOB;
-            s.spawn(async move {
-                write_quads(&data[first.min(data.len())..], size, pos, col, color_of)
-            });
-        }
-    });
-    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, positions);
-    mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, colors);
-}
-
 fn sync_obstacles(
     mut commands: Commands,
     added: Query<Entity, Added<ObstacleBody>>,
@@ -424,6 +248,37 @@ fn update_overlay(
     }
     *visibility = Visibility::Visible;
     let g = &grid.0.grid;
+    let data = overlay_pixels(g, settings.overlay);
+    let extent = Extent3d {
+        width: g.nx as u32,
+        height: g.ny as u32,
+        depth_or_array_layers: 1,
+    };
+    // Rewrite the overlay image in place; a new one only when the grid size changes.
+    let reuse = images
+        .get(&sprite.image)
+        .is_some_and(|image| image.texture_descriptor.size == extent);
+    if reuse && let Some(mut image) = images.get_mut(&sprite.image) {
+        image.data = Some(data);
+    } else {
+        let mut image = Image::new(
+            extent,
+            TextureDimension::D2,
+            data,
+            TextureFormat::Rgba8UnormSrgb,
+            RenderAssetUsages::RENDER_WORLD,
+        );
+        image.sampler = bevy::image::ImageSampler::nearest();
+        sprite.image = images.add(image);
+    }
+    let size = Vec2::new(g.nx as f32, g.ny as f32) * g.cell_size;
+    sprite.custom_size = Some(size);
+    transform.translation = (size * 0.5).extend(-1.0);
+}
+
+/// The overlay as RGBA8 sRGB pixels, one per cell, rows from the top: cell types (fluid blue,
+/// solid grey, air clear) or the pressure of fluid cells (blue low, red high).
+fn overlay_pixels(g: &MacGrid, overlay: Overlay) -> Vec<u8> {
     let max_p = g
         .fluid_cells
         .iter()
@@ -433,46 +288,54 @@ fn update_overlay(
     for j in 0..g.ny {
         for i in 0..g.nx {
             let c = g.index(i, j);
-            // Image rows run top to bottom.
             let px = ((g.ny - 1 - j) * g.nx + i) * 4;
-            let rgba: [u8; 4] = match settings.overlay {
-                Overlay::CellTypes => match g.cell_type[c] {
-                    CellType::Fluid => [40, 90, 200, 90],
-                    CellType::Air => [0, 0, 0, 0],
-                    CellType::Solid => [120, 120, 120, 160],
-                },
-                _ => {
+            let rgba: [u8; 4] = match (overlay, g.cell_type[c]) {
+                (Overlay::Off, _) | (_, CellType::Air) => [0, 0, 0, 0],
+                (Overlay::CellTypes, CellType::Fluid) => [40, 90, 200, 90],
+                (Overlay::CellTypes, CellType::Solid) => [120, 120, 120, 160],
+                (Overlay::Pressure, CellType::Fluid) => {
                     let t = (g.pressure[c] / max_p).clamp(0.0, 1.0);
-                    [
-                        (255.0 * t) as u8,
-                        40,
-                        (255.0 * (1.0 - t)) as u8,
-                        if g.cell_type[c] == CellType::Fluid {
-                            140
-                        } else {
-                            0
-                        },
-                    ]
+                    [(255.0 * t) as u8, 40, (255.0 * (1.0 - t)) as u8, 140]
                 }
+                (Overlay::Pressure, CellType::Solid) => [0, 0, 0, 0],
             };
             data[px..px + 4].copy_from_slice(&rgba);
         }
     }
-    let image = Image::new(
-        Extent3d {
-            width: g.nx as u32,
-            height: g.ny as u32,
-            depth_or_array_layers: 1,
-        },
-        TextureDimension::D2,
-        data,
-        TextureFormat::Rgba8UnormSrgb,
-        RenderAssetUsages::RENDER_WORLD,
-    );
-    let mut image = image;
-    image.sampler = bevy::image::ImageSampler::nearest();
-    sprite.image = images.add(image);
-    let size = Vec2::new(g.nx as f32, g.ny as f32) * g.cell_size;
-    sprite.custom_size = Some(size);
-    transform.translation = (size * 0.5).extend(-1.0);
+    data
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlay_shows_walls_fluid_and_pressure_with_the_top_row_first() {
+        let mut g = MacGrid::new(4, 3, 0.1);
+        let wall = g.index(0, 0);
+        g.cell_type[wall] = CellType::Solid;
+        let (bottom, top) = (g.index(1, 1), g.index(2, 1));
+        g.cell_type[bottom] = CellType::Fluid;
+        g.cell_type[top] = CellType::Fluid;
+        g.pressure[bottom] = 10.0;
+        g.pressure[top] = 5.0;
+        g.fluid_cells = vec![bottom as u32, top as u32];
+        let px = |data: &[u8], i: usize, j: usize| {
+            let k = ((3 - 1 - j) * 4 + i) * 4;
+            [data[k], data[k + 1], data[k + 2], data[k + 3]]
+        };
+        let types = overlay_pixels(&g, Overlay::CellTypes);
+        assert_eq!(types.len(), 4 * 3 * 4);
+        assert_eq!(px(&types, 0, 0), [120, 120, 120, 160], "wall");
+        assert_eq!(px(&types, 1, 1), [40, 90, 200, 90], "fluid");
+        let pressure = overlay_pixels(&g, Overlay::Pressure);
+        assert_eq!(
+            px(&pressure, 1, 1),
+            [255, 40, 0, 140],
+            "highest pressure is red"
+        );
+        assert_eq!(px(&pressure, 2, 1)[0], 127, "half pressure is half red");
+        assert_eq!(px(&pressure, 0, 0)[3], 0, "walls clear");
+        assert!(overlay_pixels(&g, Overlay::Off).iter().all(|&b| b == 0));
+    }
 }

@@ -6,6 +6,7 @@ use crate::fluid::{
     SloshSettings, StepControl,
 };
 use crate::input::{PointerState, SpawnSettings};
+use crate::pacing::{Pacing, PacingSettings};
 use crate::render::{ColorMode, Overlay, PanelWidth, RenderSettings};
 use crate::sim::{SceneKind, scene::resonant_period};
 use bevy::camera::CameraOutputMode;
@@ -123,6 +124,7 @@ fn panel(
     pointer: Res<PointerState>,
     rates: Res<Rates>,
     grid: Option<Res<FluidGrid>>,
+    (mut pacing_settings, pacing): (ResMut<PacingSettings>, Res<Pacing>),
     mut pending_resolution: Local<Option<u32>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
@@ -139,6 +141,10 @@ fn panel(
             ui.heading("flipbox");
             ui.label(format!("{:.0} FPS   {:.0} steps/s   {} particles", rates.fps, rates.steps_per_second, d.particles));
             ui.label(format!("{:.2} ms/step, {} sub-step(s)", d.step_ms, d.substeps));
+            if pacing.limiting && !control.paused {
+                ui.colored_label(egui::Color32::from_rgb(255, 200, 90), format!("slow motion: ≤ {} step(s) a frame", pacing.max_steps))
+                    .on_hover_text("a step costs more than the frame budget; pacing keeps the window responsive");
+            }
             egui::CollapsingHeader::new("stage breakdown").show(ui, |ui| {
                 for (name, ms) in d.stages.entries() {
                     ui.label(format!("{name:>13}: {ms:.3} ms"));
@@ -238,6 +244,11 @@ fn panel(
                 if ui.button("remove obstacle").clicked() {
                     input.remove_obstacle = true;
                 }
+            });
+
+            ui.horizontal(|ui| {
+                ui.checkbox(&mut pacing_settings.enabled, "pacing: keep ≥").on_hover_text("when physics falls behind, run fewer steps a frame (slow motion) rather than freeze the window");
+                ui.add_enabled(pacing_settings.enabled, egui::Slider::new(&mut pacing_settings.min_fps, 5.0..=120.0).integer().text("FPS"));
             });
 
             ui.separator();

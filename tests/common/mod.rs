@@ -11,9 +11,15 @@ use std::time::Duration;
 
 /// A headless app on `scene` at `resolution`, advancing `1/fps` seconds per `update()`.
 pub fn app(scene: SceneKind, resolution: u32, fps: f64) -> App {
+    app_with(scene, resolution, fps, |_| {})
+}
+
+/// [`app`] with more plugins or resources added by `setup` before it starts.
+pub fn app_with(scene: SceneKind, resolution: u32, fps: f64, setup: impl FnOnce(&mut App)) -> App {
     let mut app = App::new();
-    app.add_plugins((MinimalPlugins, FluidPlugin::default()))
-        .insert_resource(SceneSettings { scene, resolution })
+    app.add_plugins((MinimalPlugins, FluidPlugin::default()));
+    setup(&mut app);
+    app.insert_resource(SceneSettings { scene, resolution })
         .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
             1.0 / fps,
         )));

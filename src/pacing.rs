@@ -1,0 +1,180 @@
+//! Frame pacing: how many fixed steps one frame may run to catch up.
+//!
+//! Physics runs at a fixed rate, so after a slow frame the fixed loop runs several steps to catch
+//! up. When one step costs more wall time than it simulates (106,908 particles take about 55 ms
+//! for a 16.7 ms step), catching up never succeeds: Bevy runs its maximum of 15 steps (the
+//! 250 ms cap of `Time<Virtual>`) every frame, and the window shows about one frame a second.
+//!
+//! Pacing caps the steps per frame instead, from measured costs: physics may take what keeps the
+//! frame rate at [`PacingSettings::min_fps`], but never less than one step and never less than
+//! the rest of the frame takes. Under a cheap scene it changes nothing; under a heavy one the
+//! water moves in slow motion while the window stays responsive; and on a slow renderer
+//! (lavapipe) physics keeps real time, since drawing alone already misses the minimum rate.
+//! Only how much simulated time passes per frame changes: every step stays the same fixed step,
+//! so results do not depend on pacing.
+
+use crate::fluid::SimClock;
+use bevy::prelude::*;
+use std::time::{Duration, Instant};
+
+/// Bevy's own catch-up cap: 250 ms of virtual time, 15 steps at 60 Hz.
+const BEVY_MAX_DELTA: Duration = Duration::from_millis(250);
+
+/// Measures step and frame costs and sets `Time<Virtual>`'s maximum delta each frame. Works
+/// under `MinimalPlugins`.
+pub struct PacingPlugin;
+
+impl Plugin for PacingPlugin {
+    fn build(&self, app: &mut App) {
+        plugin(app);
+    }
+}
+
+fn plugin(app: &mut App) {
+    app.init_resource::<PacingSettings>()
+        .init_resource::<Pacing>()
+        .add_systems(
+            RunFixedMainLoop,
+            (
+                start_fixed_loop.in_set(RunFixedMainLoopSystems::BeforeFixedMainLoop),
+                finish_fixed_loop.in_set(RunFixedMainLoopSystems::AfterFixedMainLoop),
+            ),
+        );
+}
+
+/// How the fixed loop may catch up (the panel edits it).
+#[derive(Resource, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Resource)]
+pub struct PacingSettings {
+    /// Cap the steps per frame from measured costs; off leaves Bevy's 250 ms cap. Default: on.
+    pub enabled: bool,
+    /// Frame rate protected while physics is behind, frames/s; clamped to [1, 240].
+    /// Default: `30`.
+    pub min_fps: f32,
+}
+
+impl Default for PacingSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            min_fps: 30.0,
+        }
+    }
+}
+
+/// What pacing measured, and the cap it set.
+#[derive(Resource, Default, Clone, Copy, Debug)]
+pub struct Pacing {
+    /// Wall time of one fixed step, smoothed, ms.
+    pub step_ms: f32,
+    /// Wall time of a frame outside the fixed loop (drawing, UI, input), smoothed, ms.
+    pub other_ms: f32,
+    /// Fixed steps the next frame may run.
+    pub max_steps: u32,
+    /// Whether the cap is below Bevy's, i.e. the simulation may run slower than real time.
+    pub limiting: bool,
+    started: Option<(Instant, u64)>,
+    finished: Option<Instant>,
+}
+
+/// Fixed steps one frame may run: enough to fill the frame budget of `min_fps` beside the rest
+/// of the frame (`other_ms`), at least as much time as the rest of the frame, at least one step,
+/// at most `limit`.
+pub fn max_steps_per_frame(step_ms: f32, other_ms: f32, min_fps: f32, limit: u32) -> u32 {
+    let min_fps = if min_fps.is_nan() {
+        30.0
+    } else {
+        min_fps.clamp(1.0, 240.0)
+    };
+    let other_ms = other_ms.max(0.0);
+    let budget = (1000.0 / min_fps - other_ms).max(other_ms);
+    let steps = (budget / step_ms.max(1e-3)).floor();
+    (steps.min(limit as f32) as u32).clamp(1, limit.max(1))
+}
+
+/// Smoothing of the measured times (weight of the newest sample).
+const SMOOTHING: f32 = 0.3;
+
+fn start_fixed_loop(mut pacing: ResMut<Pacing>, clock: Res<SimClock>) {
+    let now = Instant::now();
+    if let Some(end) = pacing.finished {
+        let other = (now - end).as_secs_f32() * 1e3;
+        pacing.other_ms += SMOOTHING * (other - pacing.other_ms);
+    }
+    pacing.started = Some((now, clock.steps));
+}
+
+fn finish_fixed_loop(
+    mut pacing: ResMut<Pacing>,
+    settings: Res<PacingSettings>,
+    clock: Res<SimClock>,
+    fixed: Res<Time<Fixed>>,
+    mut virt: ResMut<Time<Virtual>>,
+) {
+    let now = Instant::now();
+    pacing.finished = Some(now);
+    let Some((start, steps_before)) = pacing.started.take() else {
+        return;
+    };
+    let steps = clock.steps.saturating_sub(steps_before);
+    if steps > 0 {
+        let per_step = (now - start).as_secs_f32() * 1e3 / steps as f32;
+        pacing.step_ms = if pacing.step_ms == 0.0 {
+            per_step
+        } else {
+            pacing.step_ms + SMOOTHING * (per_step - pacing.step_ms)
+        };
+    }
+    let dt = fixed.timestep();
+    let limit = (BEVY_MAX_DELTA.as_secs_f64() / dt.as_secs_f64())
+        .round()
+        .max(1.0) as u32;
+    pacing.max_steps = if settings.enabled && pacing.step_ms > 0.0 {
+        max_steps_per_frame(pacing.step_ms, pacing.other_ms, settings.min_fps, limit)
+    } else {
+        limit
+    };
+    pacing.limiting = pacing.max_steps < limit;
+    let max_delta = if pacing.limiting {
+        dt * pacing.max_steps
+    } else {
+        BEVY_MAX_DELTA
+    };
+    if virt.max_delta() != max_delta {
+        virt.set_max_delta(max_delta);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cheap_steps_catch_up_fully() {
+        // 2 ms steps, 5 ms of drawing: 30 FPS leaves 28 ms, 14 steps.
+        assert_eq!(max_steps_per_frame(2.0, 5.0, 30.0, 15), 14);
+        assert_eq!(max_steps_per_frame(0.5, 5.0, 30.0, 15), 15);
+    }
+
+    #[test]
+    fn steps_dearer_than_the_budget_run_one_a_frame() {
+        // 55 ms steps (106,908 particles) behind a 5 ms frame: one step, ~17 FPS.
+        assert_eq!(max_steps_per_frame(55.0, 5.0, 30.0, 15), 1);
+    }
+
+    #[test]
+    fn slow_drawing_leaves_physics_as_much_time_as_drawing() {
+        // lavapipe: 220 ms to draw, 8 ms steps: physics may take 220 ms, capped at 15 steps.
+        assert_eq!(max_steps_per_frame(8.0, 220.0, 30.0, 15), 15);
+        assert_eq!(max_steps_per_frame(30.0, 100.0, 30.0, 15), 3);
+    }
+
+    #[test]
+    fn nonsense_settings_still_give_at_least_one_step() {
+        assert_eq!(max_steps_per_frame(0.0, 0.0, 0.0, 15), 15);
+        assert_eq!(max_steps_per_frame(f32::MAX, 0.0, 1e9, 15), 1);
+        assert_eq!(max_steps_per_frame(1.0, 0.0, 30.0, 0), 1);
+        // Unknown cost: Bevy's own cap.
+        assert_eq!(max_steps_per_frame(f32::NAN, f32::NAN, f32::NAN, 15), 15);
+    }
+}
