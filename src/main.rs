@@ -45,7 +45,12 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         None => {
-            flipbox::sandbox::run(cli.scene, cli.screenshot, cli.frames);
+            let look = flipbox::render::RenderSettings {
+                color_mode: cli.color.into(),
+                overlay: cli.overlay.into(),
+                ..Default::default()
+            };
+            flipbox::sandbox::run(cli.scene, look, cli.screenshot, cli.frames);
             ExitCode::SUCCESS
         }
     }

@@ -6,12 +6,13 @@
 //! 250 ms cap of `Time<Virtual>`) every frame, and the window shows about one frame a second.
 //!
 //! Pacing caps the steps per frame instead, from measured costs: physics may take what keeps the
-//! frame rate at [`PacingSettings::min_fps`], but never less than one step and never less than
-//! the rest of the frame takes. Under a cheap scene it changes nothing; under a heavy one the
-//! water moves in slow motion while the window stays responsive; and on a slow renderer
-//! (lavapipe) physics keeps real time, since drawing alone already misses the minimum rate.
-//! Only how much simulated time passes per frame changes: every step stays the same fixed step,
-//! so results do not depend on pacing.
+//! frame rate at [`PacingSettings::min_fps`], but never less than one step and never less time
+//! than the rest of the frame takes. Under a cheap scene it changes nothing; under a heavy one
+//! the water moves in slow motion while the window stays responsive (106,908 particles on the
+//! H100 machine: 12.8 FPS at 12.8 steps/s, against 1.1 FPS at 17.2 steps/s unpaced); and when
+//! drawing itself is slow (lavapipe) physics still gets half of each frame, which keeps 25,752
+//! particles near real time (49 steps/s at 4.7 FPS). Only how much simulated time passes per
+//! frame changes: every step stays the same fixed step, so results do not depend on pacing.
 
 use crate::fluid::SimClock;
 use bevy::prelude::*;
@@ -63,18 +64,37 @@ impl Default for PacingSettings {
 }
 
 /// What pacing measured, and the cap it set.
-#[derive(Resource, Default, Clone, Copy, Debug)]
+#[derive(Resource, Clone, Copy, Debug)]
 pub struct Pacing {
     /// Wall time of one fixed step, smoothed, ms.
     pub step_ms: f32,
-    /// Wall time of a frame outside the fixed loop (drawing, UI, input), smoothed, ms.
+    /// Wall time of a frame beyond its fixed steps (drawing, UI, input), smoothed, ms.
     pub other_ms: f32,
     /// Fixed steps the next frame may run.
     pub max_steps: u32,
     /// Whether the cap is below Bevy's, i.e. the simulation may run slower than real time.
     pub limiting: bool,
+    /// Simulated time per real second, smoothed: below 1 the water runs in slow motion
+    /// (whether pacing or Bevy's own cap dropped the time).
+    pub sim_speed: f32,
+    /// Start of this frame's fixed loop and the step count then.
     started: Option<(Instant, u64)>,
-    finished: Option<Instant>,
+    /// Start of the previous frame's fixed loop and the wall time its steps took, ms.
+    previous: Option<(Instant, f32)>,
+}
+
+impl Default for Pacing {
+    fn default() -> Self {
+        Self {
+            step_ms: 0.0,
+            other_ms: 0.0,
+            max_steps: 15,
+            limiting: false,
+            sim_speed: 1.0,
+            started: None,
+            previous: None,
+        }
+    }
 }
 
 /// Fixed steps one frame may run: enough to fill the frame budget of `min_fps` beside the rest
@@ -97,8 +117,10 @@ const SMOOTHING: f32 = 0.3;
 
 fn start_fixed_loop(mut pacing: ResMut<Pacing>, clock: Res<SimClock>) {
     let now = Instant::now();
-    if let Some(end) = pacing.finished {
-        let other = (now - end).as_secs_f32() * 1e3;
+    // The rest of the frame is its wall time less its physics: drawing that overlaps the steps
+    // (Bevy renders the previous frame in parallel) costs the frame nothing extra.
+    if let Some((start, physics_ms)) = pacing.previous {
+        let other = ((now - start).as_secs_f32() * 1e3 - physics_ms).max(0.0);
         pacing.other_ms += SMOOTHING * (other - pacing.other_ms);
     }
     pacing.started = Some((now, clock.steps));
@@ -109,16 +131,22 @@ fn finish_fixed_loop(
     settings: Res<PacingSettings>,
     clock: Res<SimClock>,
     fixed: Res<Time<Fixed>>,
+    real: Res<Time<Real>>,
     mut virt: ResMut<Time<Virtual>>,
 ) {
+    if real.delta_secs() > 0.0 {
+        let speed = (virt.delta_secs() / real.delta_secs()).min(1.0);
+        pacing.sim_speed += SMOOTHING * (speed - pacing.sim_speed);
+    }
     let now = Instant::now();
-    pacing.finished = Some(now);
     let Some((start, steps_before)) = pacing.started.take() else {
         return;
     };
+    let physics_ms = (now - start).as_secs_f32() * 1e3;
+    pacing.previous = Some((start, physics_ms));
     let steps = clock.steps.saturating_sub(steps_before);
     if steps > 0 {
-        let per_step = (now - start).as_secs_f32() * 1e3 / steps as f32;
+        let per_step = physics_ms / steps as f32;
         pacing.step_ms = if pacing.step_ms == 0.0 {
             per_step
         } else {

@@ -1,6 +1,7 @@
 //! The window: [`FluidPlugin`] plus drawing, input and the egui panel.
 
 use crate::fluid::{FluidPlugin, SceneSettings};
+use crate::render::RenderSettings;
 use crate::sim::SceneKind;
 use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk};
@@ -28,8 +29,9 @@ struct ScreenshotPlan {
     frames_left: u32,
 }
 
-/// Opens the sandbox on `scene`; with `screenshot`, renders `frames` frames, saves a PNG and exits.
-pub fn run(scene: SceneKind, screenshot: Option<PathBuf>, frames: u32) {
+/// Opens the sandbox on `scene`, drawn as `look` says; with `screenshot`, renders `frames`
+/// frames, saves a PNG and exits.
+pub fn run(scene: SceneKind, look: RenderSettings, screenshot: Option<PathBuf>, frames: u32) {
     let mut app = App::new();
     app.add_plugins(
         DefaultPlugins
@@ -44,6 +46,7 @@ pub fn run(scene: SceneKind, screenshot: Option<PathBuf>, frames: u32) {
             }),
     )
     .add_plugins(SandboxPlugin)
+    .insert_resource(look)
     .insert_resource(SceneSettings {
         scene,
         resolution: scene.default_resolution(),

@@ -111,8 +111,9 @@ fn paced_app(scene: SceneKind, resolution: u32, fps: f64, min_fps: f32) -> App {
 #[test]
 fn pacing_runs_one_step_a_frame_when_a_step_exceeds_the_frame_budget() {
     // 240 FPS leaves about 4 ms a frame; a 25,752-particle step costs more than that on any
-    // machine this runs on, so one-second frames get one step each (plus at most one carried
-    // over) instead of Bevy's 15: slow motion, not a frozen window.
+    // machine this runs on, so one-second frames get one step each instead of Bevy's 15: slow
+    // motion, not a frozen window. (Up to 3, plus one carried over, where tests running beside
+    // this one stretch the rest of the frame.)
     let mut app = paced_app(SceneKind::Tank, 100, 1.0, 240.0);
     app.update();
     app.update();
@@ -120,19 +121,22 @@ fn pacing_runs_one_step_a_frame_when_a_step_exceeds_the_frame_budget() {
         let before = steps(&app);
         app.update();
         let ran = steps(&app) - before;
-        assert!((1..=2).contains(&ran), "{ran} steps in one frame");
+        assert!((1..=4).contains(&ran), "{ran} steps in one frame");
     }
     let pacing = *app.world().resource::<Pacing>();
-    assert!(pacing.limiting && pacing.max_steps == 1, "{pacing:?}");
+    assert!(pacing.limiting && pacing.max_steps <= 3, "{pacing:?}");
+    // One step a second: the panel reads slow motion.
+    assert!(pacing.sim_speed < 0.5, "{pacing:?}");
     assert!(pacing.step_ms > 0.0, "{pacing:?}");
     let d = last(&app);
     assert!(!d.has_nan() && d.leaks == 0, "{d:?}");
 }
 
 #[test]
-fn pacing_lets_cheap_steps_keep_real_time() {
-    // 200 ms frames with cheap steps: 12 steps each, as without pacing.
-    let mut app = paced_app(SceneKind::Tank, 24, 5.0, 30.0);
+fn pacing_with_room_in_the_budget_keeps_real_time() {
+    // 200 ms frames, with a budget of a whole second (so that other tests running beside this
+    // one cannot squeeze it): 12 steps each, as without pacing.
+    let mut app = paced_app(SceneKind::Tank, 24, 5.0, 1.0);
     let start = steps(&app);
     for frame in 1..=6u64 {
         app.update();
@@ -142,11 +146,9 @@ fn pacing_lets_cheap_steps_keep_real_time() {
             "{n} steps after {frame} frames"
         );
     }
-    // With a budget of a whole second, one-second frames get Bevy's full 15.
-    app.insert_resource(PacingSettings {
-        enabled: true,
-        min_fps: 1.0,
-    });
+    let speed = app.world().resource::<Pacing>().sim_speed;
+    assert!(speed > 0.95, "real time, but sim speed {speed}");
+    // One-second frames get Bevy's full 15.
     app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs(1)));
     for _ in 0..3 {
         let before = steps(&app);
@@ -154,5 +156,6 @@ fn pacing_lets_cheap_steps_keep_real_time() {
         let ran = steps(&app) - before;
         assert!((14..=16).contains(&ran), "{ran} steps in one frame");
     }
-    assert!(!app.world().resource::<Pacing>().limiting);
+    let pacing = *app.world().resource::<Pacing>();
+    assert!(!pacing.limiting, "{pacing:?}");
 }

@@ -34,6 +34,30 @@ fn start_xvfb(display: &str) -> Xvfb {
     Xvfb(child)
 }
 
+/// Runs the real binary under `display` with `args`, and returns its screenshot.
+fn screenshot(display: &str, dir: &std::path::Path, name: &str, args: &[&str]) -> image::RgbImage {
+    let shot = dir.join(name);
+    let out = Command::new(env!("CARGO_BIN_EXE_flipbox"))
+        .args(["--screenshot", shot.to_str().unwrap(), "--frames", "12"])
+        .args(args)
+        .env("DISPLAY", display)
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .expect("run flipbox");
+    assert!(
+        out.status.success(),
+        "flipbox {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    image::open(&shot).expect("screenshot written").to_rgb8()
+}
+
+/// Share of the image's pixels that `pick` selects.
+fn share(img: &image::RgbImage, pick: impl Fn(&image::Rgb<u8>) -> bool) -> f32 {
+    let (w, h) = img.dimensions();
+    img.pixels().filter(|p| pick(p)).count() as f32 / (w * h) as f32
+}
+
 #[test]
 #[ignore = "needs Xvfb and a Vulkan driver (lavapipe); run with --include-ignored"]
 fn sandbox_renders_water_under_lavapipe() {
@@ -41,45 +65,71 @@ fn sandbox_renders_water_under_lavapipe() {
     let _xvfb = start_xvfb(&display);
     let dir = std::env::temp_dir().join(format!("flipbox-smoke-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let shot = dir.join("tank.png");
-    let out = Command::new(env!("CARGO_BIN_EXE_flipbox"))
-        .args([
-            "--screenshot",
-            shot.to_str().unwrap(),
-            "--scene",
-            "tank",
-            "--frames",
-            "12",
-        ])
-        .env("DISPLAY", &display)
-        .env_remove("WAYLAND_DISPLAY")
-        .output()
-        .expect("run flipbox");
-    assert!(
-        out.status.success(),
-        "flipbox failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let img = image::open(&shot).expect("screenshot written").to_rgb8();
+
+    let img = screenshot(&display, &dir, "tank.png", &["--scene", "tank"]);
     let (w, h) = img.dimensions();
     assert!(w >= 800 && h >= 450, "screenshot is {w}×{h}");
     // Water is drawn blue: blue well above red. The tank scene's block fills about half the tank,
     // which takes most of the window beside the panel.
-    let water = img
-        .pixels()
-        .filter(|p| p[2] > 140 && p[2] as i32 > p[0] as i32 + 60)
-        .count();
-    let share = water as f32 / (w * h) as f32;
+    let water = share(&img, |p| p[2] > 140 && p[2] as i32 > p[0] as i32 + 60);
     assert!(
-        (0.12..0.6).contains(&share),
+        (0.12..0.6).contains(&water),
         "water covers {:.1}% of the frame",
-        share * 100.0
+        water * 100.0
     );
     // The obstacle is drawn orange.
-    let orange = img
-        .pixels()
-        .filter(|p| p[0] > 200 && p[1] > 80 && p[1] < 160 && p[2] < 80)
-        .count();
-    assert!(orange > 500, "obstacle pixels: {orange}");
+    let orange = share(&img, |p| p[0] > 200 && p[1] > 80 && p[1] < 160 && p[2] < 80);
+    assert!(orange * (w * h) as f32 > 500.0, "obstacle share: {orange}");
+
+    // Pressure colouring and the cell overlay: pressure grows with depth, so the water gets
+    // lighter towards the floor; the walls show as a grey ring of solid cells.
+    let modes = screenshot(
+        &display,
+        &dir,
+        "modes.png",
+        &[
+            "--scene",
+            "tank",
+            "--color",
+            "pressure",
+            "--overlay",
+            "cells",
+        ],
+    );
+    let water_green = |rows: std::ops::Range<f32>| {
+        let (lo, hi) = ((rows.start * h as f32) as u32, (rows.end * h as f32) as u32);
+        let (sum, n) = modes
+            .enumerate_pixels()
+            .filter(|(_, y, p)| {
+                (lo..hi).contains(y) && p[2] > 140 && p[2] as i32 > p[0] as i32 + 40
+            })
+            .fold((0u64, 0u64), |(s, n), (_, _, p)| (s + p[1] as u64, n + 1));
+        assert!(n > 1000, "no water in rows {rows:?}");
+        sum as f32 / n as f32
+    };
+    let (deep, shallow) = (water_green(0.78..0.86), water_green(0.52..0.60));
+    assert!(
+        deep > shallow + 25.0,
+        "pressure colouring: mean green {deep:.0} near the floor, {shallow:.0} higher up"
+    );
+    // Grey pixels beside the panel (its widgets are grey too; the tank outline's antialiased
+    // edge gives a few without the overlay).
+    let grey = |img: &image::RgbImage| {
+        img.enumerate_pixels()
+            .filter(|(x, _, p)| {
+                *x as f32 > 0.22 * w as f32
+                    && (90..150).contains(&p[0])
+                    && p[0].abs_diff(p[1]) < 12
+                    && p[1].abs_diff(p[2]) < 12
+            })
+            .count() as f32
+            / (w * h) as f32
+    };
+    assert!(
+        grey(&modes) > 0.004 && grey(&modes) > 4.0 * grey(&img),
+        "cell overlay: {:.2}% grey against {:.2}% without",
+        grey(&modes) * 100.0,
+        grey(&img) * 100.0
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

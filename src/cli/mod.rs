@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod run;
 
+use crate::render::{ColorMode, Overlay};
 use crate::sim::{SceneKind, SloshMode};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -20,6 +21,12 @@ pub struct Cli {
     /// Frames to render before the screenshot.
     #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub frames: u32,
+    /// Particle colouring to start with (the panel can change it).
+    #[arg(long, value_enum, default_value_t = ColorArg::Speed)]
+    pub color: ColorArg,
+    /// Grid overlay to start with (the panel can change it).
+    #[arg(long, value_enum, default_value_t = OverlayArg::Off)]
+    pub overlay: OverlayArg,
     /// What to do instead of opening the sandbox.
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -52,6 +59,48 @@ pub enum TransferArg {
     Flip,
     /// Affine PIC.
     Apic,
+}
+
+/// Particle colouring on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColorArg {
+    /// By speed.
+    Speed,
+    /// By cell density against rest density.
+    Density,
+    /// By cell pressure.
+    Pressure,
+}
+
+impl From<ColorArg> for ColorMode {
+    fn from(a: ColorArg) -> Self {
+        match a {
+            ColorArg::Speed => ColorMode::Speed,
+            ColorArg::Density => ColorMode::Density,
+            ColorArg::Pressure => ColorMode::Pressure,
+        }
+    }
+}
+
+/// Grid overlay on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OverlayArg {
+    /// None.
+    Off,
+    /// Fluid, air and solid cells.
+    Cells,
+    /// Pressure of fluid cells.
+    Pressure,
+}
+
+impl From<OverlayArg> for Overlay {
+    fn from(a: OverlayArg) -> Self {
+        match a {
+            OverlayArg::Off => Overlay::Off,
+            OverlayArg::Cells => Overlay::CellTypes,
+            OverlayArg::Pressure => Overlay::Pressure,
+        }
+    }
 }
 
 /// Slosh mode on the command line.

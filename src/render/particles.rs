@@ -4,9 +4,10 @@
 //! a vertex shader ([`particles.wgsl`](./particles.wgsl)) reads each particle's position and colour
 //! from a storage buffer. Per frame the CPU writes 16 bytes a particle and uploads nothing else.
 //!
-//! Two designs came first, both measured on an H100 at 106,908 particles: Bevy's batched sprites
-//! (25 FPS: every sprite entity pays for transform propagation, visibility, extraction and
-//! batching) and one dynamic mesh rewritten each frame (36 FPS: Bevy clones, re-prepares and
+//! Drawing 106,908 particles into a 1600×900 image on an H100 takes this design 469 FPS (25,752:
+//! 567 FPS; 434,320: 132 FPS). Two designs came first: Bevy's batched sprites (25 FPS: every
+//! sprite entity pays for transform propagation, visibility, extraction and batching) and one
+//! dynamic mesh rewritten each frame (29 FPS on the same machine: Bevy clones, re-prepares and
 //! uploads its 144 bytes a particle). Particles carry no render components, so the headless
 //! simulation's table stays small.
 

@@ -141,9 +141,9 @@ fn panel(
             ui.heading("flipbox");
             ui.label(format!("{:.0} FPS   {:.0} steps/s   {} particles", rates.fps, rates.steps_per_second, d.particles));
             ui.label(format!("{:.2} ms/step, {} sub-step(s)", d.step_ms, d.substeps));
-            if pacing.limiting && !control.paused {
-                ui.colored_label(egui::Color32::from_rgb(255, 200, 90), format!("slow motion: ≤ {} step(s) a frame", pacing.max_steps))
-                    .on_hover_text("a step costs more than the frame budget; pacing keeps the window responsive");
+            if pacing.sim_speed < 0.95 && !control.paused {
+                ui.colored_label(egui::Color32::from_rgb(255, 200, 90), format!("slow motion: {:.2}× real time, ≤ {} step(s) a frame", pacing.sim_speed, pacing.max_steps))
+                    .on_hover_text("the steps cost more than the frame has; pacing runs fewer a frame to keep the window responsive");
             }
             egui::CollapsingHeader::new("stage breakdown").show(ui, |ui| {
                 for (name, ms) in d.stages.entries() {
