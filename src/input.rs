@@ -88,6 +88,11 @@ fn track_cursor(
         pointer.world = (|| {
             let cursor = window.cursor_position()?;
             let (camera, transform) = camera.single().ok()?;
+            // Only over the tank's view: the panel beside it belongs to egui, whose own
+            // pointer test does not see a side panel drawn into the background layer.
+            if !camera.logical_viewport_rect()?.contains(cursor) {
+                return None;
+            }
             camera.viewport_to_world_2d(transform, cursor).ok()
         })();
     }

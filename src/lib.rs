@@ -15,7 +15,7 @@
 //! - [`sim`]: the Bevy-free numerical core (glam and rand only), on plain slices.
 //! - [`fluid`]: [`fluid::FluidPlugin`], particles and obstacles as entities, the stages as
 //!   chained systems in `FixedUpdate`; runs under `MinimalPlugins`.
-//! - [`sandbox`]: [`sandbox::SandboxPlugin`], the window: sprites, input, egui panel.
+//! - [`sandbox`]: [`sandbox::SandboxPlugin`], the window: particle quads, input, egui panel.
 //! - [`pacing`]: how far one frame may catch up, so heavy scenes slow down instead of freezing.
 //! - [`cli`]: the headless `run` subcommand.
 

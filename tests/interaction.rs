@@ -95,6 +95,25 @@ fn right_click_spawns_exactly_the_count_and_erase_clears_the_cursor() {
         "particles left under the cursor"
     );
     assert!(particle_count(&mut app) < before + 321);
+
+    // A request outside the tank (or at NaN) is refused with a message, not squeezed in.
+    let inside = particle_count(&mut app);
+    for at in [Vec2::new(-1.5, 0.9), Vec2::new(4.0, 99.0), Vec2::NAN] {
+        app.world_mut()
+            .resource_mut::<FluidInput>()
+            .spawns
+            .push(SpawnRequest { at, count: 50 });
+    }
+    app.update();
+    assert_eq!(particle_count(&mut app), inside);
+    let refused = app
+        .world()
+        .resource::<FluidMessages>()
+        .recent
+        .iter()
+        .filter(|m| m.contains("outside the tank"))
+        .count();
+    assert_eq!(refused, 3);
 }
 
 #[test]

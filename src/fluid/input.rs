@@ -97,6 +97,14 @@ fn apply_spawns(
             continue;
         }
         let state = &grid.0;
+        let (lo, hi) = (state.grid.interior_min(), state.grid.interior_max());
+        if !(request.at.cmpge(lo).all() && request.at.cmple(hi).all()) {
+            messages.push(format!(
+                "spawn at ({:.2}, {:.2}) m refused: outside the tank",
+                request.at.x, request.at.y
+            ));
+            continue;
+        }
         let positions = emitter::spawn_blob(
             request.at,
             request.count,
