@@ -262,6 +262,10 @@ fn panel(
                     ui.selectable_value(&mut render.overlay, o, format!("{o:?}"));
                 }
             });
+            ui.add(egui::Slider::new(&mut render.sprite_scale, 0.5..=4.0).text("particle size ×"));
+            if render.color_mode == ColorMode::Speed {
+                ui.add(egui::Slider::new(&mut render.max_speed, 0.2..=20.0).logarithmic(true).text("white at m/s"));
+            }
 
             ui.separator();
             let series = |f: fn(&crate::sim::StepDiagnostics) -> f32| diagnostics.history.iter().map(f).collect::<Vec<f32>>();
