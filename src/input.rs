@@ -27,24 +27,20 @@ pub struct SandboxInputPlugin;
 
 impl Plugin for SandboxInputPlugin {
     fn build(&self, app: &mut App) {
-        plugin(app);
+        app.init_resource::<PointerState>()
+            .init_resource::<SpawnSettings>()
+            .add_systems(
+                RunFixedMainLoop,
+                (
+                    track_cursor,
+                    pointer_buttons.run_if(not(egui_wants_any_pointer_input)),
+                    release_buttons,
+                    keys.run_if(not(egui_wants_any_keyboard_input)),
+                )
+                    .chain()
+                    .in_set(RunFixedMainLoopSystems::BeforeFixedMainLoop),
+            );
     }
-}
-
-fn plugin(app: &mut App) {
-    app.init_resource::<PointerState>()
-        .init_resource::<SpawnSettings>()
-        .add_systems(
-            RunFixedMainLoop,
-            (
-                track_cursor,
-                pointer_buttons.run_if(not(egui_wants_any_pointer_input)),
-                release_buttons,
-                keys.run_if(not(egui_wants_any_keyboard_input)),
-            )
-                .chain()
-                .in_set(RunFixedMainLoopSystems::BeforeFixedMainLoop),
-        );
 }
 
 /// How much water the right button adds or removes.

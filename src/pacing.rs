@@ -27,20 +27,16 @@ pub struct PacingPlugin;
 
 impl Plugin for PacingPlugin {
     fn build(&self, app: &mut App) {
-        plugin(app);
+        app.init_resource::<PacingSettings>()
+            .init_resource::<Pacing>()
+            .add_systems(
+                RunFixedMainLoop,
+                (
+                    start_fixed_loop.in_set(RunFixedMainLoopSystems::BeforeFixedMainLoop),
+                    finish_fixed_loop.in_set(RunFixedMainLoopSystems::AfterFixedMainLoop),
+                ),
+            );
     }
-}
-
-fn plugin(app: &mut App) {
-    app.init_resource::<PacingSettings>()
-        .init_resource::<Pacing>()
-        .add_systems(
-            RunFixedMainLoop,
-            (
-                start_fixed_loop.in_set(RunFixedMainLoopSystems::BeforeFixedMainLoop),
-                finish_fixed_loop.in_set(RunFixedMainLoopSystems::AfterFixedMainLoop),
-            ),
-        );
 }
 
 /// How the fixed loop may catch up (the panel edits it).

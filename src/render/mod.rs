@@ -276,14 +276,19 @@ fn update_overlay(
     transform.translation = (size * 0.5).extend(-1.0);
 }
 
+/// The highest pressure in a fluid cell (at least a tiny positive value, so it can divide): the
+/// top of the pressure scales.
+fn max_fluid_pressure(g: &MacGrid) -> f32 {
+    g.fluid_cells
+        .iter()
+        .map(|&c| g.pressure[c as usize])
+        .fold(1e-9f32, f32::max)
+}
+
 /// The overlay as RGBA8 sRGB pixels, one per cell, rows from the top: cell types (fluid blue,
 /// solid grey, air clear) or the pressure of fluid cells (blue low, red high).
 fn overlay_pixels(g: &MacGrid, overlay: Overlay) -> Vec<u8> {
-    let max_p = g
-        .fluid_cells
-        .iter()
-        .map(|&c| g.pressure[c as usize])
-        .fold(1e-9f32, f32::max);
+    let max_p = max_fluid_pressure(g);
     let mut data = vec![0u8; g.nx * g.ny * 4];
     for j in 0..g.ny {
         for i in 0..g.nx {

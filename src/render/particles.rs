@@ -11,7 +11,7 @@
 //! uploads its 144 bytes a particle). Particles carry no render components, so the headless
 //! simulation's table stays small.
 
-use super::{ColorMode, PARTICLE_IMAGE, RenderSettings};
+use super::{ColorMode, PARTICLE_IMAGE, RenderSettings, max_fluid_pressure};
 use crate::fluid::{FluidGrid, Particle, Position, Velocity};
 use crate::sim::MacGrid;
 use bevy::asset::{AssetPath, RenderAssetUsages, embedded_asset, embedded_path};
@@ -166,16 +166,11 @@ pub(super) struct ColorScale<'a> {
 impl<'a> ColorScale<'a> {
     /// Speeds scale by `max_speed` (m/s), pressures by the highest fluid-cell pressure.
     pub(super) fn new(mode: ColorMode, grid: &'a MacGrid, max_speed: f32) -> Self {
-        let max_p = grid
-            .fluid_cells
-            .iter()
-            .map(|&c| grid.pressure[c as usize])
-            .fold(1e-9f32, f32::max);
         Self {
             mode,
             grid,
             inv_speed: 1.0 / max_speed.max(1e-3),
-            inv_max_pressure: 1.0 / max_p,
+            inv_max_pressure: 1.0 / max_fluid_pressure(grid),
         }
     }
 
