@@ -16,13 +16,24 @@ impl Drop for Xvfb {
 }
 
 fn start_xvfb(display: &str) -> Xvfb {
+    let socket = format!("/tmp/.X11-unix/X{}", &display[1..]);
+    // An Xvfb killed by an earlier run (`Drop` can only SIGKILL) leaves its lock and socket
+    // behind; a leftover socket would pass the wait below before the new server listens.
+    let lock = format!("/tmp/.X{}-lock", &display[1..]);
+    let owner_alive = std::fs::read_to_string(&lock)
+        .ok()
+        .and_then(|pid| pid.trim().parse::<u32>().ok())
+        .is_some_and(|pid| std::path::Path::new(&format!("/proc/{pid}")).exists());
+    if !owner_alive {
+        let _ = std::fs::remove_file(&lock);
+        let _ = std::fs::remove_file(&socket);
+    }
     let child = Command::new("Xvfb")
         .args([display, "-screen", "0", "1600x900x24", "-nolisten", "tcp"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("Xvfb not found: install the packages on the README's apt line (xvfb mesa-vulkan-drivers)");
-    let socket = format!("/tmp/.X11-unix/X{}", &display[1..]);
     let start = Instant::now();
     while !std::path::Path::new(&socket).exists() {
         assert!(
