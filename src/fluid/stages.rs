@@ -4,6 +4,7 @@ use super::{
     AffineVelocity, FluidGrid, FluidMessages, FluidSettings, FluidSubstep, FluidSubstepSystems,
     FluidSystems, ObstacleBody, Particle, Position, SimClock, SloshSettings, Velocity,
 };
+use crate::sim::diagnostics::elapsed_ms;
 use crate::sim::parallel::{Executor, Job};
 use crate::sim::{self, FluidParams, StageTimes, cfl, step};
 use bevy::prelude::*;
@@ -182,10 +183,6 @@ impl Executor for TaskPoolExecutor {
     }
 }
 
-fn ms(since: Instant) -> f32 {
-    since.elapsed().as_secs_f32() * 1000.0
-}
-
 fn integrate(
     mut grid: ResMut<FluidGrid>,
     mut particles: ParticleQuery,
@@ -210,13 +207,13 @@ fn integrate(
     for (mut body, moved) in obstacles.iter_mut().zip(solids) {
         body.0 = moved;
     }
-    plan.times.integrate += ms(t);
+    plan.times.integrate += elapsed_ms(t);
 }
 
 fn sort(mut grid: ResMut<FluidGrid>, mut particles: ParticleQuery, mut plan: ResMut<SubstepPlan>) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| step::sort(&mut grid.0, p, v, a));
-    plan.times.sort += ms(t);
+    plan.times.sort += elapsed_ms(t);
 }
 
 fn separate(
@@ -229,7 +226,7 @@ fn separate(
     particle_slices(&mut particles, |p, _, _| {
         step::separate(&mut grid.0, p, &active.0, &TaskPoolExecutor)
     });
-    plan.times.separate += ms(t);
+    plan.times.separate += elapsed_ms(t);
 }
 
 fn collide(
@@ -245,7 +242,7 @@ fn collide(
     particle_slices(&mut particles, |p, v, _| {
         step::collide(&mut grid.0, p, v, &solids, &active.0, dt, &TaskPoolExecutor)
     });
-    plan.times.collide += ms(t);
+    plan.times.collide += elapsed_ms(t);
 }
 
 fn to_grid(
@@ -258,7 +255,7 @@ fn to_grid(
     particle_slices(&mut particles, |p, v, a| {
         step::to_grid(&mut grid.0, p, v, a, &active.0, &TaskPoolExecutor)
     });
-    plan.times.to_grid += ms(t);
+    plan.times.to_grid += elapsed_ms(t);
 }
 
 fn density(
@@ -270,7 +267,7 @@ fn density(
     particle_slices(&mut particles, |p, _, _| {
         step::update_density(&mut grid.0, p, &TaskPoolExecutor)
     });
-    plan.times.density += ms(t);
+    plan.times.density += elapsed_ms(t);
 }
 
 fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: ResMut<SubstepPlan>) {
@@ -278,7 +275,7 @@ fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: Res
     let stats = step::project(&mut grid.0, &active.0, plan.dt);
     plan.iterations += stats.iterations;
     plan.last = stats;
-    plan.times.project += ms(t);
+    plan.times.project += elapsed_ms(t);
 }
 
 fn to_particles(
@@ -291,5 +288,5 @@ fn to_particles(
     particle_slices(&mut particles, |p, v, a| {
         step::to_particles(&grid.0, p, v, a, &active.0, &TaskPoolExecutor)
     });
-    plan.times.to_particles += ms(t);
+    plan.times.to_particles += elapsed_ms(t);
 }

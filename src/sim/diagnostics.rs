@@ -7,6 +7,12 @@
 
 use super::{MacGrid, Obstacle, Tank, boundary, density};
 use glam::Vec2;
+use std::time::Instant;
+
+/// Milliseconds since `since`: how the stage times are taken.
+pub fn elapsed_ms(since: Instant) -> f32 {
+    since.elapsed().as_secs_f32() * 1000.0
+}
 
 /// Wall-clock time of each stage of one step, in milliseconds (summed over sub-steps).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

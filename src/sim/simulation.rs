@@ -4,6 +4,7 @@
 //! stages of [`super::step`] per sub-step, then measure. The sandbox runs the same stage functions
 //! as ECS systems in the same order (on Bevy's task pool; here serially, with identical results).
 
+use super::diagnostics::elapsed_ms;
 use super::parallel::Serial;
 use super::{
     FluidParams, FluidState, Obstacle, ProjectionStats, Scene, SceneKind, Slosh, StageTimes,
@@ -96,14 +97,14 @@ impl Simulation {
         self.steps += 1;
         let t = Instant::now();
         let mut d = self.measure();
-        times.diagnose = ms(t);
+        times.diagnose = elapsed_ms(t);
         d.solver_iterations = iterations;
         d.solver_residual = last.residual;
         d.div_max = last.div_max;
         d.div_rms = last.div_rms;
         d.substeps = n;
         d.stages = times;
-        d.step_ms = ms(start);
+        d.step_ms = elapsed_ms(start);
         self.diagnostics = d;
         &self.diagnostics
     }
@@ -119,28 +120,28 @@ impl Simulation {
         );
         let t = Instant::now();
         step::integrate(state, pos, vel, &mut self.obstacles, params, dt, &Serial);
-        times.integrate += ms(t);
+        times.integrate += elapsed_ms(t);
         let t = Instant::now();
         step::sort(state, pos, vel, aff);
-        times.sort += ms(t);
+        times.sort += elapsed_ms(t);
         let t = Instant::now();
         step::separate(state, pos, params, &Serial);
-        times.separate += ms(t);
+        times.separate += elapsed_ms(t);
         let t = Instant::now();
         step::collide(state, pos, vel, &self.obstacles, params, dt, &Serial);
-        times.collide += ms(t);
+        times.collide += elapsed_ms(t);
         let t = Instant::now();
         step::to_grid(state, pos, vel, aff, params, &Serial);
-        times.to_grid += ms(t);
+        times.to_grid += elapsed_ms(t);
         let t = Instant::now();
         step::update_density(state, pos, &Serial);
-        times.density += ms(t);
+        times.density += elapsed_ms(t);
         let t = Instant::now();
         let stats = step::project(state, params, dt);
-        times.project += ms(t);
+        times.project += elapsed_ms(t);
         let t = Instant::now();
         step::to_particles(state, pos, vel, aff, params, &Serial);
-        times.to_particles += ms(t);
+        times.to_particles += elapsed_ms(t);
         stats
     }
 
@@ -179,8 +180,4 @@ pub fn state_hash(positions: &[Vec2], velocities: &[Vec2]) -> u64 {
         }
     }
     h
-}
-
-fn ms(since: Instant) -> f32 {
-    since.elapsed().as_secs_f32() * 1000.0
 }
