@@ -12,9 +12,9 @@ fn main() -> ExitCode {
                 println!("{}", summary.report());
                 ExitCode::SUCCESS
             }
-            Err(message) => {
-                eprintln!("error: {message}");
-                ExitCode::from(2)
+            Err(error) => {
+                eprintln!("error: {error}");
+                ExitCode::from(error.exit_code())
             }
         },
         Some(Command::Bench(args)) => match bench::execute(&args) {

@@ -25,20 +25,31 @@ fn obstacle(app: &mut App) -> (Entity, flipbox::sim::Obstacle) {
 fn dragging_the_obstacle_at_10_m_per_s_moves_water_without_leaks() {
     let mut app = app(SceneKind::Tank, 50, 60.0);
     run_steps(&mut app, 30, 100);
+    // The same scene left alone, for comparison.
+    let mut control = common::app(SceneKind::Tank, 50, 60.0);
+    run_steps(&mut control, 30, 100);
     let (entity, start) = obstacle(&mut app);
-    let ke_before = last(&app).kinetic_energy;
     let mut target = Vec2::new(0.5, 0.8);
+    // Put it down at the start of the sweep (dragging it there in one step would teleport it
+    // through the water, which the leak detector rightly counts).
+    app.world_mut()
+        .get_mut::<ObstacleBody>(entity)
+        .unwrap()
+        .0
+        .position = target;
     {
         let mut input = app.world_mut().resource_mut::<FluidInput>();
         input.dragged = Some(entity);
         input.drag_target = Some(target);
     }
     app.update();
+    control.update();
     // Sweep through the water at 10 m/s (1/6 m per 1/60 s frame).
     for _ in 0..18 {
         target.x += 10.0 / 60.0;
         app.world_mut().resource_mut::<FluidInput>().drag_target = Some(target);
         app.update();
+        control.update();
         let d = last(&app);
         assert_eq!(
             d.leaks, 0,
@@ -59,8 +70,10 @@ fn dragging_the_obstacle_at_10_m_per_s_moves_water_without_leaks() {
         moved.position
     );
     assert!(
-        last(&app).kinetic_energy > 2.0 * ke_before,
-        "the water did not move"
+        last(&app).kinetic_energy > 1.5 * last(&control).kinetic_energy,
+        "the water did not move: KE {} J/m, undisturbed {}",
+        last(&app).kinetic_energy,
+        last(&control).kinetic_energy
     );
     // Release: the obstacle stops.
     {

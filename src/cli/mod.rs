@@ -52,6 +52,15 @@ pub enum SolverArg {
     Pcg,
 }
 
+/// PCG preconditioner on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PreconditionerArg {
+    /// Geometric multigrid V-cycle.
+    Multigrid,
+    /// Modified incomplete Cholesky.
+    Mic0,
+}
+
 /// Transfer choice on the command line.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TransferArg {

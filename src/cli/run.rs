@@ -1,15 +1,20 @@
 //! `flipbox run`: a scene headless, through [`FluidPlugin`] (the sandbox's own systems).
 
-use super::{SloshArg, SolverArg, TransferArg, parse_scene};
-use crate::fluid::{FluidDiagnostics, FluidPlugin, FluidSettings, SceneSettings, SloshSettings};
+use super::{PreconditionerArg, SloshArg, SolverArg, TransferArg, parse_scene};
+use crate::fluid::{
+    FluidDiagnostics, FluidGrid, FluidInput, FluidPlugin, FluidSettings, ObstacleBody,
+    SceneSettings, SloshSettings,
+};
+use crate::sim::scene::{MAX_RESOLUTION, MIN_RESOLUTION};
+use crate::sim::sweep::SweepPath;
 use crate::sim::{CSV_HEADER, SceneConfig, SceneKind, Slosh, StepDiagnostics};
 use bevy::app::FixedMain;
 use bevy::prelude::*;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// Flags of `flipbox run`.
@@ -18,28 +23,31 @@ pub struct RunArgs {
     /// Scene: tank, dam_break, still or slosh.
     #[arg(long, value_parser = parse_scene, default_value = "tank")]
     pub scene: SceneKind,
-    /// Cells across the tank height (default: the scene's own).
+    /// Cells across the tank height, 8 to 800 (default: the scene's own).
     #[arg(long)]
     pub res: Option<u32>,
-    /// Simulated seconds to run (default 5).
+    /// Simulated seconds to run, more than 0 (default 5).
     #[arg(long, conflicts_with = "steps")]
     pub seconds: Option<f64>,
-    /// Steps to run.
+    /// Steps to run, at least 1.
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Time step, s.
+    /// Time step, s, in (0, 1].
     #[arg(long, default_value_t = 1.0 / 60.0)]
     pub dt: f64,
     /// Pressure solver.
     #[arg(long, value_enum, default_value_t = SolverArg::Pcg)]
     pub solver: SolverArg,
-    /// SOR iterations.
+    /// SOR sweeps per step, 1 to 10000.
     #[arg(long, default_value_t = 50)]
     pub iterations: u32,
-    /// PCG relative tolerance.
+    /// PCG preconditioner.
+    #[arg(long, value_enum, default_value_t = PreconditionerArg::Multigrid)]
+    pub preconditioner: PreconditionerArg,
+    /// PCG relative tolerance, in [1e-7, 0.5].
     #[arg(long, default_value_t = 1e-2)]
     pub tolerance: f32,
-    /// PIC/FLIP blend (1 = pure FLIP).
+    /// PIC/FLIP blend in [0, 1] (1 = pure FLIP).
     #[arg(long, default_value_t = 0.9)]
     pub flip_ratio: f32,
     /// Grid-to-particle transfer.
@@ -48,15 +56,34 @@ pub struct RunArgs {
     /// Gravity tilt shape (slosh scene).
     #[arg(long, value_enum, default_value_t = SloshArg::Smooth)]
     pub slosh_mode: SloshArg,
-    /// Gravity tilt period, s.
+    /// Gravity tilt period, s, in [0.05, 1000].
     #[arg(long, default_value_t = 2.0)]
     pub slosh_period: f32,
-    /// Gravity tilt angle, degrees.
+    /// Gravity tilt angle, degrees, in [0, 89].
     #[arg(long, default_value_t = 10.0)]
     pub slosh_tilt: f32,
-    /// Write one CSV row per step here.
+    /// Move the scene's first obstacle along a scripted path, through the same input the mouse
+    /// drag uses.
+    #[arg(long, value_enum, default_value_t = ObstaclePath::Still)]
+    pub obstacle_path: ObstaclePath,
+    /// Speed of the scripted obstacle, m/s, in (0, 100] (needs --obstacle-path sweep).
+    #[arg(long)]
+    pub obstacle_speed: Option<f32>,
+    /// Write one CSV row per step here. An existing file is never replaced unless --force.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// Replace an existing --csv file (only once the run has written the new one).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// How the obstacle moves in a headless run.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObstaclePath {
+    /// Where the scene puts it, at rest.
+    Still,
+    /// Back and forth along the tank at 30% of its height ([`SweepPath`]).
+    Sweep,
 }
 
 /// What a run measured, for the summary.
@@ -68,12 +95,103 @@ pub struct RunSummary {
     pub wall: Duration,
 }
 
-impl RunArgs {
-    /// The settings this run applies, or a message saying which flag is wrong.
-    pub fn settings(&self) -> Result<(FluidSettings, SceneSettings, SloshSettings, u64), String> {
-        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 1.0) {
-            return Err(format!("--dt {} must be in (0, 1] seconds", self.dt));
+/// Why a run did not go as asked: bad input (exit status 2) or a run that produced
+/// non-finite particles (exit status 3).
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunError {
+    /// A flag or file is wrong; nothing was run or written.
+    Usage(String),
+    /// The run finished, but some step produced NaN or infinite particles.
+    NonFinite(String),
+}
+
+impl RunError {
+    /// The process exit status for this error.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            RunError::Usage(_) => 2,
+            RunError::NonFinite(_) => 3,
         }
+    }
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Usage(m) | RunError::NonFinite(m) => f.write_str(m),
+        }
+    }
+}
+
+/// `--flag value must …`: the message for a bad flag value.
+fn bad(flag: &str, value: impl std::fmt::Display, expected: &str) -> String {
+    format!("--{flag} {value}: must be {expected}")
+}
+
+fn check_f32(flag: &str, value: f32, lo: f32, hi: f32) -> Result<(), String> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(bad(flag, value, &format!("a number in [{lo}, {hi}]")))
+    }
+}
+
+/// The checked settings of one run.
+#[derive(Clone, Debug)]
+pub struct RunPlan {
+    /// Solver settings.
+    pub fluid: FluidSettings,
+    /// Scene and resolution.
+    pub scene: SceneSettings,
+    /// Gravity tilt.
+    pub slosh: SloshSettings,
+    /// Steps to run.
+    pub steps: u64,
+    /// The obstacle's scripted speed, if it sweeps.
+    pub sweep_speed: Option<f32>,
+}
+
+impl RunArgs {
+    /// The settings this run applies, or a message naming the flag that is wrong.
+    pub fn settings(&self) -> Result<RunPlan, String> {
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 1.0) {
+            return Err(bad("dt", self.dt, "a number of seconds in (0, 1]"));
+        }
+        if let Some(res) = self.res
+            && !(MIN_RESOLUTION..=MAX_RESOLUTION).contains(&res)
+        {
+            return Err(bad(
+                "res",
+                res,
+                &format!("a whole number of cells in [{MIN_RESOLUTION}, {MAX_RESOLUTION}]"),
+            ));
+        }
+        if !(1..=10_000).contains(&self.iterations) {
+            return Err(bad(
+                "iterations",
+                self.iterations,
+                "a whole number of SOR sweeps in [1, 10000]",
+            ));
+        }
+        check_f32("tolerance", self.tolerance, 1e-7, 0.5)?;
+        check_f32("flip-ratio", self.flip_ratio, 0.0, 1.0)?;
+        check_f32("slosh-period", self.slosh_period, 0.05, 1000.0)?;
+        check_f32("slosh-tilt", self.slosh_tilt, 0.0, 89.0)?;
+        let sweep_speed = match (self.obstacle_path, self.obstacle_speed) {
+            (ObstaclePath::Sweep, speed) => {
+                let v = speed.unwrap_or(4.0);
+                if !(v.is_finite() && v > 0.0 && v <= 100.0) {
+                    return Err(bad("obstacle-speed", v, "a speed in (0, 100] m/s"));
+                }
+                Some(v)
+            }
+            (ObstaclePath::Still, Some(v)) => {
+                return Err(format!(
+                    "--obstacle-speed {v} needs --obstacle-path sweep (the obstacle is still)"
+                ));
+            }
+            (ObstaclePath::Still, None) => None,
+        };
         let slosh = Slosh {
             mode: self.slosh_mode.into(),
             period: self.slosh_period,
@@ -85,30 +203,39 @@ impl RunArgs {
             slosh,
         };
         let scene = config.build().map_err(|e| format!("--res/--slosh: {e}"))?;
+        if sweep_speed.is_some() && scene.obstacles.is_empty() {
+            return Err(format!(
+                "--obstacle-path sweep: scene {} has no obstacle to move",
+                self.scene
+            ));
+        }
         let fluid = FluidSettings {
             flip_ratio: self.flip_ratio,
             apic: self.transfer == TransferArg::Apic,
             use_sor: self.solver == SolverArg::Sor,
+            mic0: self.preconditioner == PreconditionerArg::Mic0,
             sor_iterations: self.iterations,
             tolerance: self.tolerance,
             ..FluidSettings::default()
         };
-        let (params, _) = fluid.to_params();
-        let requested = crate::sim::FluidParams {
-            flip_ratio: self.flip_ratio,
-            tolerance: self.tolerance,
-            sor_iterations: self.iterations,
-            ..params
-        };
-        requested.validate().map_err(|e| e.to_string())?;
         let steps = match (self.steps, self.seconds) {
+            (Some(0), _) => return Err(bad("steps", 0, "at least 1")),
             (Some(n), _) => n,
-            (None, Some(s)) if s.is_finite() && s >= 0.0 => (s / self.dt).round() as u64,
-            (None, Some(s)) => return Err(format!("--seconds {s} must be a non-negative number")),
+            (None, Some(s)) => {
+                if !(s.is_finite() && s > 0.0) {
+                    return Err(bad("seconds", s, "a positive number of seconds"));
+                }
+                ((s / self.dt).round() as u64).max(1)
+            }
             (None, None) => (5.0 / self.dt).round() as u64,
         };
         if steps > 10_000_000 {
-            return Err(format!("{steps} steps is more than 10 million"));
+            return Err(format!(
+                "--steps/--seconds: {steps} steps is more than 10 million"
+            ));
+        }
+        if let Some(path) = &self.csv {
+            check_csv_path(path, self.force)?;
         }
         let sloshing = SloshSettings {
             enabled: self.scene == SceneKind::Slosh,
@@ -116,16 +243,53 @@ impl RunArgs {
             period: slosh.period,
             tilt_degrees: slosh.tilt_degrees,
         };
-        Ok((
+        Ok(RunPlan {
             fluid,
-            SceneSettings {
+            scene: SceneSettings {
                 scene: self.scene,
                 resolution: scene.resolution,
             },
-            sloshing,
+            slosh: sloshing,
             steps,
-        ))
+            sweep_speed,
+        })
     }
+}
+
+/// Refuses a `--csv` path that cannot be written, or that would replace a file without
+/// `--force`.
+fn check_csv_path(path: &Path, force: bool) -> Result<(), String> {
+    if path.is_dir() {
+        return Err(format!("--csv {}: is a folder", path.display()));
+    }
+    if path.exists() && !force {
+        return Err(format!(
+            "--csv {}: the file exists; pass --force to replace it",
+            path.display()
+        ));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        return Err(format!(
+            "--csv {}: folder {} does not exist",
+            path.display(),
+            parent.display()
+        ));
+    }
+    Ok(())
+}
+
+/// The file a CSV is written to before it replaces `path`: a hidden sibling, so a run that
+/// fails half-way never leaves a truncated file under the user's name.
+fn partial_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run.csv".into());
+    path.with_file_name(format!(".{name}.partial"))
 }
 
 /// A headless app running [`FluidPlugin`] with these settings at time step `dt`.
@@ -149,32 +313,82 @@ pub fn headless_app(
     app
 }
 
+/// Drives the first obstacle along a [`SweepPath`] through [`FluidInput`], as the mouse does.
+struct SweepDriver {
+    path: SweepPath,
+    obstacle: Entity,
+}
+
+impl SweepDriver {
+    /// Finds the scene's first obstacle (the scene must already be loaded).
+    fn new(app: &mut App, speed: f32) -> Option<Self> {
+        let world = app.world_mut();
+        let (obstacle, body) = world
+            .query::<(Entity, &ObstacleBody)>()
+            .iter(world)
+            .min_by_key(|(e, _)| e.index())
+            .map(|(e, b)| (e, b.0))?;
+        let grid = &world.resource::<FluidGrid>().0.grid;
+        let path = SweepPath::across(
+            grid.interior_min(),
+            grid.interior_size(),
+            body.position,
+            speed,
+        );
+        Some(Self { path, obstacle })
+    }
+
+    /// Sets the next step's drag target.
+    fn steer(&mut self, app: &mut App, dt: f32) {
+        let target = self.path.advance(dt);
+        let mut input = app.world_mut().resource_mut::<FluidInput>();
+        input.dragged = Some(self.obstacle);
+        input.drag_target = Some(target);
+    }
+}
+
 /// Runs the simulation, writing the CSV as it goes.
-pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
-    let (fluid, scene, slosh, steps) = args.settings()?;
+pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
+    let plan = args.settings().map_err(RunError::Usage)?;
     let mut csv = match &args.csv {
         Some(path) => {
-            let file =
-                File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+            let partial = partial_path(path);
+            let file = File::create(&partial).map_err(|e| {
+                RunError::Usage(format!("--csv {}: cannot write: {e}", path.display()))
+            })?;
             let mut w = BufWriter::new(file);
-            writeln!(w, "{CSV_HEADER}").map_err(|e| e.to_string())?;
-            Some(w)
+            writeln!(w, "{CSV_HEADER}").map_err(|e| RunError::Usage(e.to_string()))?;
+            Some((w, partial, path.clone()))
         }
         None => None,
     };
-    let mut app = headless_app(fluid, scene, slosh, args.dt);
-    let bar = ProgressBar::new(steps);
+    let mut app = headless_app(plan.fluid, plan.scene, plan.slosh, args.dt);
+    let mut sweep = None;
+    let bar = ProgressBar::new(plan.steps);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} steps {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let start = Instant::now();
-    let mut history = Vec::with_capacity(steps as usize);
-    for _ in 0..steps {
+    let mut history = Vec::with_capacity(plan.steps.min(1 << 20) as usize);
+    let mut io_error = None;
+    for step in 0..plan.steps {
+        if step == 1
+            && let Some(speed) = plan.sweep_speed
+        {
+            // The scene loads in the first step; the sweep starts from where it put the obstacle.
+            sweep = SweepDriver::new(&mut app, speed);
+        }
+        if let Some(s) = sweep.as_mut() {
+            s.steer(&mut app, args.dt as f32);
+        }
         app.world_mut().run_schedule(FixedMain);
         let d = app.world().resource::<FluidDiagnostics>().last;
-        if let Some(w) = csv.as_mut() {
-            writeln!(w, "{}", d.csv_row()).map_err(|e| e.to_string())?;
+        if let Some((w, ..)) = csv.as_mut()
+            && io_error.is_none()
+            && let Err(e) = writeln!(w, "{}", d.csv_row())
+        {
+            io_error = Some(e);
         }
         bar.inc(1);
         if d.step.is_multiple_of(30) {
@@ -183,13 +397,35 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, String> {
         history.push(d);
     }
     bar.finish_and_clear();
-    if let Some(mut w) = csv {
-        w.flush().map_err(|e| e.to_string())?;
+    if let Some((mut w, partial, path)) = csv {
+        let flushed = match io_error {
+            Some(e) => Err(e),
+            None => w.flush(),
+        };
+        drop(w);
+        let done = flushed.and_then(|_| std::fs::rename(&partial, &path));
+        if let Err(e) = done {
+            let _ = std::fs::remove_file(&partial);
+            return Err(RunError::Usage(format!(
+                "--csv {}: writing failed ({e}); any earlier file is untouched",
+                path.display()
+            )));
+        }
     }
-    Ok(RunSummary {
+    let summary = RunSummary {
         history,
         wall: start.elapsed(),
-    })
+    };
+    let bad: usize = summary.history.iter().map(|d| d.non_finite).sum();
+    if bad > 0 {
+        let first = summary.history.iter().find(|d| d.non_finite > 0);
+        return Err(RunError::NonFinite(format!(
+            "{bad} particle(s) went NaN or infinite (first at step {}) and were removed\n{}",
+            first.map_or(0, |d| d.step),
+            summary.report()
+        )));
+    }
+    Ok(summary)
 }
 
 impl RunSummary {
@@ -204,13 +440,14 @@ impl RunSummary {
             (a.min(d.volume_ratio), b.max(d.volume_ratio))
         });
         let div = self.history.iter().map(|d| d.div_rms).sum::<f32>() / n;
-        let leaks = self.history.iter().map(|d| d.leaks).max().unwrap_or(0);
-        let nan = self.history.iter().any(|d| d.has_nan());
+        let leaks: usize = self.history.iter().map(|d| d.leaks).sum();
+        let tunnelled: usize = self.history.iter().map(|d| d.tunnelled).sum();
+        let non_finite: usize = self.history.iter().map(|d| d.non_finite).sum();
         format!(
             "{} steps, {:.2} s simulated in {:.2} s wall\n\
              particles {}  mean {:.3} ms/step  volume ratio {:.4}..{:.4}  mean div RMS {:.3e} 1/s\n\
              final: KE {:.3} J/m  RMS speed {:.3e} m/s  max speed {:.3} m/s  front {:.3} m  surface L/R {:.3}/{:.3} m\n\
-             max leaks {}  NaN {}\n\
+             leaks {} (tunnelled {})  non-finite {}\n\
              mean ms per stage: {}",
             self.history.len(),
             last.t,
@@ -227,7 +464,8 @@ impl RunSummary {
             last.surface_left,
             last.surface_right,
             leaks,
-            if nan { "yes" } else { "no" },
+            tunnelled,
+            non_finite,
             stage_means(&self.history)
         )
     }

@@ -21,6 +21,10 @@ pub struct FluidDiagnostics {
     pub last: StepDiagnostics,
     /// Recent steps, oldest first.
     pub history: VecDeque<StepDiagnostics>,
+    /// Leaks found since the scene was loaded.
+    pub total_leaks: usize,
+    /// Non-finite particles found (and removed) since the scene was loaded.
+    pub total_non_finite: usize,
 }
 
 #[expect(
@@ -65,6 +69,15 @@ fn diagnose(
     d.div_max = plan.last.div_max;
     d.div_rms = plan.last.div_rms;
     d.substeps = plan.count;
+    d.leaks = plan.leaks.total();
+    d.tunnelled = plan.leaks.tunnelled;
+    d.non_finite = plan.non_finite;
+    if clock.steps == 1 {
+        out.total_leaks = 0;
+        out.total_non_finite = 0;
+    }
+    out.total_leaks += d.leaks;
+    out.total_non_finite += d.non_finite;
     d.stages = plan.times;
     d.step_ms = plan
         .started

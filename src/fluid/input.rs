@@ -87,12 +87,17 @@ fn apply_spawns(
     let rng = rng.get_or_insert_with(|| StdRng::seed_from_u64(0x5eed));
     let solids: Vec<_> = obstacles.iter().map(|o| o.0).collect();
     let mut total = particles.iter().count();
+    let mut notes = Vec::new();
+    let cap = settings.particle_cap(&mut notes);
+    for n in notes {
+        messages.push(n);
+    }
     for request in input.spawns.drain(..) {
-        let room = settings.max_particles.saturating_sub(total);
+        let room = cap.saturating_sub(total);
         if request.count > room {
             messages.push(format!(
-                "spawn of {} refused: the cap is {} particles and {total} exist",
-                request.count, settings.max_particles
+                "spawn of {} refused: the cap is {cap} particles and {total} exist",
+                request.count
             ));
             continue;
         }

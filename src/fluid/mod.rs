@@ -6,7 +6,7 @@
 //! ```text
 //! FixedUpdate:   FluidSystems::ApplyInput → Prepare → Step → Diagnose
 //! FluidSubstep:  FluidSubstepSystems::Integrate → Sort → Separate → Collide → ToGrid
-//!                → Density → Project → ToParticles          (run n times by Step, n from CFL)
+//!                → Density → Project → ToParticles → Cull   (run n times by Step, n from CFL)
 //! ```
 //!
 //! one small system per stage, each calling the matching [`crate::sim::step`] function on the
@@ -27,7 +27,9 @@ pub use components::{AffineVelocity, ObstacleBody, Particle, Position, Velocity}
 pub use diagnostics::{FluidDiagnostics, HISTORY_LEN};
 pub use input::{EraseRequest, FluidInput, SpawnRequest};
 pub use scene::{FluidGrid, SimClock, reload_scene};
-pub use settings::{FluidMessages, FluidSettings, SceneSettings, SloshSettings, StepControl};
+pub use settings::{
+    FluidMessages, FluidSettings, MAX_PARTICLE_CAP, SceneSettings, SloshSettings, StepControl,
+};
 pub use stages::{ActiveParams, SubstepPlan, particle_slices};
 
 use bevy::app::TaskPoolThreadAssignmentPolicy;
@@ -66,6 +68,8 @@ pub enum FluidSubstepSystems {
     Project,
     /// Grid → particles.
     ToParticles,
+    /// Remove particles that went non-finite, before anything reads them.
+    Cull,
 }
 
 /// Schedule of one sub-step; [`FluidSystems::Step`] runs it `n` times per fixed step.
@@ -128,6 +132,7 @@ impl Plugin for FluidPlugin {
                     FluidSubstepSystems::Density,
                     FluidSubstepSystems::Project,
                     FluidSubstepSystems::ToParticles,
+                    FluidSubstepSystems::Cull,
                 )
                     .chain(),
             );

@@ -3,7 +3,9 @@
 //! Values that arrive out of range (from the panel, the CLI or a test) are clamped into range
 //! with a message in [`FluidMessages`], never passed on to the solver.
 
-use crate::sim::{self, FluidParams, PressureSolver, SceneKind, SloshMode, Transfer};
+use crate::sim::{
+    self, FluidParams, Preconditioner, PressureSolver, SceneKind, SloshMode, Transfer,
+};
 use bevy::prelude::*;
 
 /// Solver and physics settings.
@@ -17,6 +19,8 @@ pub struct FluidSettings {
     pub apic: bool,
     /// Use the fixed-iteration SOR solver instead of PCG. Default: `false` (PCG).
     pub use_sor: bool,
+    /// Precondition PCG with MIC(0) instead of the multigrid V-cycle. Default: `false`.
+    pub mic0: bool,
     /// SOR sweeps per step; more is more incompressible and slower. Default: `50`.
     pub sor_iterations: u32,
     /// SOR over-relaxation in (0, 2). Default: `1.9`.
@@ -38,7 +42,8 @@ pub struct FluidSettings {
     pub max_cfl: f32,
     /// Most sub-steps per fixed step. Default: `10`.
     pub max_substeps: u32,
-    /// Particle cap: spawns beyond it are refused with a message. Default: `250000`.
+    /// Particle cap: spawns beyond it are refused with a message; clamped to
+    /// [1000, [`MAX_PARTICLE_CAP`]]. Default: `250000`.
     pub max_particles: usize,
 }
 
@@ -49,6 +54,7 @@ impl Default for FluidSettings {
             flip_ratio: p.flip_ratio,
             apic: false,
             use_sor: false,
+            mic0: false,
             sor_iterations: p.sor_iterations,
             over_relaxation: p.over_relaxation,
             tolerance: p.tolerance,
@@ -63,6 +69,9 @@ impl Default for FluidSettings {
         }
     }
 }
+
+/// The highest particle cap the panel offers (the tank at resolution 300 holds about 240,000).
+pub const MAX_PARTICLE_CAP: usize = 1_000_000;
 
 /// Clamps `value` into `[lo, hi]` (NaN becomes `fallback`), noting any change.
 fn clamp_f32(
@@ -139,6 +148,11 @@ impl FluidSettings {
                 &mut notes,
             ),
             max_iterations: d.max_iterations,
+            preconditioner: if self.mic0 {
+                Preconditioner::Mic0
+            } else {
+                Preconditioner::Multigrid
+            },
             separation_iterations: clamp_u32(
                 "separation iterations",
                 self.separation_iterations,
@@ -155,6 +169,18 @@ impl FluidSettings {
         };
         debug_assert_eq!(params.validate(), Ok(()));
         (params, notes)
+    }
+
+    /// The particle cap clamped into [1000, [`MAX_PARTICLE_CAP`]], noting any change.
+    pub fn particle_cap(&self, notes: &mut Vec<String>) -> usize {
+        let out = self.max_particles.clamp(1000, MAX_PARTICLE_CAP);
+        if out != self.max_particles {
+            notes.push(format!(
+                "particle cap {} is out of range; using {out}",
+                self.max_particles
+            ));
+        }
+        out
     }
 }
 

@@ -4,6 +4,7 @@ use super::{
     AffineVelocity, FluidGrid, FluidMessages, FluidSettings, FluidSubstep, FluidSubstepSystems,
     FluidSystems, ObstacleBody, Particle, Position, SimClock, SloshSettings, Velocity,
 };
+use crate::sim::boundary::LeakCount;
 use crate::sim::diagnostics::elapsed_ms;
 use crate::sim::parallel::{Executor, Job};
 use crate::sim::{self, FluidParams, StageTimes, cfl, step};
@@ -15,9 +16,13 @@ use std::time::Instant;
 pub(super) fn plugin(app: &mut App) {
     app.add_systems(
         FixedUpdate,
-        (prepare_params, plan_substeps)
+        (start_step, cull_non_finite, prepare_params, plan_substeps)
             .chain()
             .in_set(FluidSystems::Prepare),
+    )
+    .add_systems(
+        FluidSubstep,
+        cull_non_finite.in_set(FluidSubstepSystems::Cull),
     )
     .add_systems(FixedUpdate, run_substeps.in_set(FluidSystems::Step))
     .add_systems(
@@ -53,6 +58,10 @@ pub struct SubstepPlan {
     pub iterations: u32,
     /// The last projection.
     pub last: sim::ProjectionStats,
+    /// Leaks the collision stages found, summed.
+    pub leaks: LeakCount,
+    /// Non-finite particles found (and removed), summed.
+    pub non_finite: usize,
     /// When the fixed step started.
     pub started: Option<Instant>,
 }
@@ -68,6 +77,10 @@ pub type ParticleQuery<'w, 's> = Query<
     ),
     With<Particle>,
 >;
+
+/// Particle entities with their state, for despawning particular ones.
+type ParticleEntities<'w, 's> =
+    Query<'w, 's, (Entity, &'static Position, &'static Velocity), With<Particle>>;
 
 /// Calls `f` with the particles' positions, velocities and affine matrices as plain slices.
 ///
@@ -111,6 +124,42 @@ pub fn particle_slices<R>(
     out
 }
 
+/// Starts the step's clock and clears what the last step measured.
+fn start_step(mut plan: ResMut<SubstepPlan>) {
+    *plan = SubstepPlan {
+        started: Some(Instant::now()),
+        ..default()
+    };
+}
+
+/// Finds particles with a NaN or infinite position or velocity and despawns them, counting them
+/// in the plan and saying so. Runs before the first sub-step (catching what arrived between
+/// steps) and after every sub-step (catching what the step produced), so that a NaN never reaches
+/// the grid, where it would poison every particle.
+fn cull_non_finite(
+    mut commands: Commands,
+    mut particles: ParamSet<(ParticleQuery, ParticleEntities)>,
+    mut plan: ResMut<SubstepPlan>,
+    mut messages: ResMut<FluidMessages>,
+) {
+    let found = particle_slices(&mut particles.p0(), |p, v, _| {
+        step::count_non_finite(p, v, &TaskPoolExecutor)
+    });
+    if found == 0 {
+        return;
+    }
+    for (entity, p, v) in &particles.p1() {
+        if !(p.0.is_finite() && v.0.is_finite()) {
+            commands.entity(entity).despawn();
+        }
+    }
+    plan.non_finite += found;
+    let message =
+        format!("{found} particle(s) had a NaN or infinite position or velocity and were removed");
+    warn!("{message}");
+    messages.push(message);
+}
+
 fn prepare_params(
     settings: Res<FluidSettings>,
     slosh: Res<SloshSettings>,
@@ -138,17 +187,17 @@ fn plan_substeps(
 ) {
     let dt = time.timestep().as_secs_f32();
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
-    let speed = particle_slices(&mut particles, |_, v, _| {
-        step::max_speed(v, &solids, active.0.gravity, dt)
-    });
     let p = &active.0;
-    let count = cfl::substeps(speed, dt, grid.0.grid.cell_size, p.max_cfl, p.max_substeps);
-    *plan = SubstepPlan {
-        count,
-        dt: dt / count as f32,
-        started: Some(Instant::now()),
-        ..default()
-    };
+    let (speed, near) = particle_slices(&mut particles, |pos, v, _| {
+        (
+            step::max_speed(v, &solids, p.gravity, dt),
+            cfl::obstacle_substeps(&solids, pos, v, dt, p.max_substeps),
+        )
+    });
+    let count =
+        cfl::substeps(speed, dt, grid.0.grid.cell_size, p.max_cfl, p.max_substeps).max(near);
+    plan.count = count;
+    plan.dt = dt / count as f32;
 }
 
 fn run_substeps(world: &mut World) {
@@ -239,9 +288,10 @@ fn collide(
     let t = Instant::now();
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
     let dt = plan.dt;
-    particle_slices(&mut particles, |p, v, _| {
+    let leaks = particle_slices(&mut particles, |p, v, _| {
         step::collide(&mut grid.0, p, v, &solids, &active.0, dt, &TaskPoolExecutor)
     });
+    plan.leaks += leaks;
     plan.times.collide += elapsed_ms(t);
 }
 
@@ -272,7 +322,7 @@ fn density(
 
 fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: ResMut<SubstepPlan>) {
     let t = Instant::now();
-    let stats = step::project(&mut grid.0, &active.0, plan.dt);
+    let stats = step::project(&mut grid.0, &active.0, plan.dt, &TaskPoolExecutor);
     plan.iterations += stats.iterations;
     plan.last = stats;
     plan.times.project += elapsed_ms(t);

@@ -40,6 +40,9 @@ pub struct Tank {
     pub min: Vec2,
     /// Highest allowed particle centre, m.
     pub max: Vec2,
+    /// Thickness of the walls around it, m (one cell on the grid): a particle that a step
+    /// carries past a whole wall has left the tank.
+    pub wall: f32,
 }
 
 impl Tank {
@@ -48,6 +51,7 @@ impl Tank {
         Self {
             min: grid.interior_min() + Vec2::splat(radius),
             max: grid.interior_max() - Vec2::splat(radius),
+            wall: grid.cell_size,
         }
     }
 
@@ -75,26 +79,140 @@ pub fn mark_solids(grid: &mut MacGrid, obstacles: &[Obstacle]) {
     }
 }
 
-/// Resolves particle collisions with obstacles and the tank walls.
+/// What the collision stage found, counted *before* it corrected anything.
+///
+/// A repaired particle is still counted: the correction that follows hides the fault from every
+/// later check, so the count is the only record of it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LeakCount {
+    /// Particle centres found, before correction, further beyond a tank wall than a sub-step can
+    /// carry them: through the wall and more than `max_cfl` cells past it, a motion the CFL plan
+    /// did not allow for. (Entering the wall is ordinary contact: every FLIP step carries some
+    /// particles a little past the wall face, and the clamp puts them back where a continuous
+    /// collision would have stopped them.)
+    pub inside: usize,
+    /// Particles whose path this sub-step, seen from the obstacle, crossed an obstacle: out the
+    /// other side, or so deep that the push-out sends them to the far side.
+    pub tunnelled: usize,
+    /// Particles still inside a solid or outside the tank after correction.
+    pub unresolved: usize,
+}
+
+impl LeakCount {
+    /// Every leak found.
+    pub fn total(&self) -> usize {
+        self.inside + self.tunnelled + self.unresolved
+    }
+}
+
+impl std::ops::AddAssign for LeakCount {
+    fn add_assign(&mut self, o: Self) {
+        self.inside += o.inside;
+        self.tunnelled += o.tunnelled;
+        self.unresolved += o.unresolved;
+    }
+}
+
+/// How far particles and obstacles moved this sub-step, so the collision stage can reconstruct
+/// where each one started.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SubstepMotion<'a> {
+    /// Sub-step length, s.
+    pub dt: f32,
+    /// Velocity gravity added after advection (the particle moved by `(v − dv)·dt`).
+    pub dv: Vec2,
+    /// Positions at the start of the sub-step, when kept (grid solve off); otherwise the start is
+    /// reconstructed from the velocity.
+    pub start: &'a [Vec2],
+    /// How far past the tank's particle region a centre may be found before it counts as
+    /// escaped, m: the wall plus the furthest a sub-step may carry it (`max_cfl` cells).
+    pub escape: f32,
+}
+
+/// Whether the relative path `a → b` (particle minus obstacle centre, at the start and before
+/// correction) crosses a disk of radius `r`: through its core (closer to the centre than
+/// `r − margin`, so a particle sliding along the surface does not count), and then either out the
+/// other side, or deep enough that pushing it out along `b` puts it on the far side from where it
+/// entered.
+#[inline]
+fn crossed_disk(a: Vec2, b: Vec2, r: f32, margin: f32) -> bool {
+    let r2 = r * r;
+    let core = (r - margin).max(0.0);
+    if a.length_squared() < r2 {
+        return false; // started inside: counted as `inside`, not as a crossing
+    }
+    let d = b - a;
+    let dd = d.length_squared();
+    if dd == 0.0 {
+        return false;
+    }
+    let t = (-a.dot(d) / dd).clamp(0.0, 1.0);
+    if (a + d * t).length_squared() >= core * core {
+        return false; // the path misses the solid, or only grazes it
+    }
+    if b.length_squared() >= r2 {
+        return true; // in one side, out the other
+    }
+    // Ends inside: the entry point, first root of |a + s·d| = r.
+    let (ad, aa) = (a.dot(d), a.length_squared());
+    let s = (-ad - (ad * ad - dd * (aa - r2)).max(0.0).sqrt()) / dd;
+    let entry = a + d * s.max(0.0);
+    entry.dot(b) < 0.0
+}
+
+/// Resolves particle collisions with obstacles and the tank walls, and counts what it had to
+/// repair ([`LeakCount`]).
 ///
 /// Obstacles first, then walls, twice, so a particle squeezed between an obstacle and a wall
-/// ends at the best place available; anything still inside a solid shows up as a leak in the
-/// diagnostics.
+/// ends at the best place available; anything still inside a solid is counted as unresolved.
+/// Detection always uses `detect` (every obstacle); correction uses `obstacles`, which is empty
+/// when collisions are switched off, so that mode's leaks are counted too.
 ///
 /// The walls always clamp positions, but stop the velocity into them only when `stop_at_walls`
 /// is set (no grid solve). With the grid solve on, the wall faces already enforce
 /// no-penetration in the projection; zeroing the velocity of just the particles that touch the
 /// floor as well would give them a velocity unlike their neighbours', which FLIP turns into a
 /// spurious kick (still water resting on the floor would bounce at about `0.6·g·dt`).
+///
+/// Non-finite particles are neither counted nor touched here: [`crate::sim::step::cull`] removes
+/// and counts them.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "positions, velocities, the motion, two obstacle sets, the tank and two flags"
+)]
 pub fn collide_particles(
     positions: &mut [Vec2],
     velocities: &mut [Vec2],
+    motion: SubstepMotion,
+    detect: &[Obstacle],
     obstacles: &[Obstacle],
     tank: Tank,
     radius: f32,
     stop_at_walls: bool,
-) {
-    for (p, v) in positions.iter_mut().zip(velocities.iter_mut()) {
+) -> LeakCount {
+    let mut count = LeakCount::default();
+    let beyond = Vec2::splat(motion.escape.max(radius + tank.wall));
+    let walls = (tank.min - beyond, tank.max + beyond);
+    for (k, (p, v)) in positions.iter_mut().zip(velocities.iter_mut()).enumerate() {
+        if !p.is_finite() || !v.is_finite() {
+            continue;
+        }
+        // Detection, before any correction.
+        let start = match motion.start.get(k) {
+            Some(&s) => s,
+            None => *p - (*v - motion.dv) * motion.dt,
+        };
+        let past_wall = p.cmplt(walls.0).any() || p.cmpgt(walls.1).any();
+        let inside = past_wall;
+        // A particle already inside an obstacle at the start was left there by the last
+        // correction, which counted it as unresolved; only new crossings are counted here.
+        let tunnelled = detect.iter().any(|o| {
+            let before = start - (o.position - o.velocity * motion.dt);
+            crossed_disk(before, *p - o.position, o.radius, radius.max(0.0))
+        });
+        count.inside += inside as usize;
+        count.tunnelled += (tunnelled && !inside) as usize;
+
         for _ in 0..2 {
             for o in obstacles {
                 let reach = o.radius + radius;
@@ -124,30 +242,31 @@ pub fn collide_particles(
             }
             *p = clamped;
         }
-        // A NaN from upstream would poison the grid: park it at the tank centre, at rest.
-        if !p.is_finite() || !v.is_finite() {
-            *p = (tank.min + tank.max) * 0.5;
-            *v = Vec2::ZERO;
-        }
+        count.unresolved += is_leak(*p, detect, tank) as usize;
     }
+    count
 }
 
-/// Particles inside an obstacle or outside the tank: should always be zero.
-pub fn count_leaks(positions: &[Vec2], obstacles: &[Obstacle], tank: Tank) -> usize {
-    // A small slack absorbs float rounding of the surface projection.
+/// Whether a particle centre is inside an obstacle or outside the tank (a small slack absorbs
+/// float rounding of the surface projection).
+#[inline]
+pub fn is_leak(p: Vec2, obstacles: &[Obstacle], tank: Tank) -> bool {
     let slack = 1e-5;
+    p.x < tank.min.x - slack
+        || p.y < tank.min.y - slack
+        || p.x > tank.max.x + slack
+        || p.y > tank.max.y + slack
+        || obstacles
+            .iter()
+            .any(|o| p.distance(o.position) < o.radius - slack)
+}
+
+/// Particles inside an obstacle or outside the tank right now (non-finite ones excluded: they
+/// are counted as such).
+pub fn count_leaks(positions: &[Vec2], obstacles: &[Obstacle], tank: Tank) -> usize {
     positions
         .iter()
-        .filter(|p| {
-            !p.is_finite()
-                || p.x < tank.min.x - slack
-                || p.y < tank.min.y - slack
-                || p.x > tank.max.x + slack
-                || p.y > tank.max.y + slack
-                || obstacles
-                    .iter()
-                    .any(|o| p.distance(o.position) < o.radius - slack)
-        })
+        .filter(|p| p.is_finite() && is_leak(**p, obstacles, tank))
         .count()
 }
 
@@ -160,6 +279,7 @@ mod tests {
         let tank = Tank {
             min: Vec2::ZERO,
             max: Vec2::splat(10.0),
+            wall: 0.1,
         };
         let o = Obstacle {
             position: Vec2::splat(5.0),
@@ -168,7 +288,18 @@ mod tests {
         };
         let mut p = [Vec2::new(5.5, 5.0)];
         let mut v = [Vec2::new(0.0, 1.0)];
-        collide_particles(&mut p, &mut v, &[o], tank, 0.1, false);
+        let leaks = collide_particles(
+            &mut p,
+            &mut v,
+            SubstepMotion::default(),
+            &[o],
+            &[o],
+            tank,
+            0.1,
+            false,
+        );
+        // It did not move (dt = 0), so it crossed nothing: the push-out is an ordinary contact.
+        assert_eq!(leaks.total(), 0);
         assert!((p[0].distance(o.position) - 1.1).abs() < 1e-5);
         assert!((v[0] - Vec2::new(2.0, 1.0)).length() < 1e-6, "v = {}", v[0]);
         assert_eq!(count_leaks(&p, &[o], tank), 0);
@@ -179,11 +310,26 @@ mod tests {
         let tank = Tank {
             min: Vec2::ZERO,
             max: Vec2::ONE,
+            wall: 0.1,
         };
         for stop in [true, false] {
             let mut p = [Vec2::new(-0.2, 1.5)];
             let mut v = [Vec2::new(-3.0, 2.0)];
-            collide_particles(&mut p, &mut v, &[], tank, 0.0, stop);
+            let leaks = collide_particles(
+                &mut p,
+                &mut v,
+                SubstepMotion::default(),
+                &[],
+                &[],
+                tank,
+                0.0,
+                stop,
+            );
+            assert_eq!(
+                leaks.inside, 1,
+                "through the 0.1 m walls, before correction"
+            );
+            assert_eq!(leaks.unresolved, 0);
             assert_eq!(p[0], Vec2::new(0.0, 1.0));
             assert_eq!(
                 v[0],

@@ -4,7 +4,12 @@
 //! information and through thin walls of water. Bridson (*Fluid Simulation for Computer
 //! Graphics*, §3.2) picks the sub-step from the largest speed; here a step of `dt` is cut into
 //! `ceil(max_speed·dt / (max_cfl·h))` equal sub-steps, capped so a huge `dt` degrades instead of
-//! stalling. At the default 60 Hz and `max_cfl` 5 the tank rarely needs more than one.
+//! stalling. At the default 60 Hz and `max_cfl` 5 the tank rarely needs more than one. Obstacles
+//! also split the step by their own size ([`obstacle_substeps`]), so a fast disk never jumps over
+//! the water in its path.
+
+use super::Obstacle;
+use glam::Vec2;
 
 /// Sub-steps needed for `dt` when the fastest thing moves at `max_speed` m/s on cells of size
 /// `cell_size`, between 1 and `max_substeps`.
@@ -16,9 +21,87 @@ pub fn substeps(max_speed: f32, dt: f32, cell_size: f32, max_cfl: f32, max_subst
     (cells.ceil() as u32).clamp(1, max_substeps.max(1))
 }
 
+/// Largest distance anything may close on an obstacle in one sub-step, as a fraction of its
+/// radius.
+///
+/// A particle that closes by `D` on a disk of radius `R` between two collision passes, at a
+/// lateral offset `y` from its centre, is pushed out of the far side once
+/// `D > R² / √(R² − y²) ≥ R`: it tunnels. Four fifths of a radius keeps every particle on the
+/// side it came from, with a margin for the velocity changing within the step.
+pub const OBSTACLE_TRAVEL: f32 = 0.8;
+
+/// Sub-steps so that nothing closes on an obstacle by more than [`OBSTACLE_TRAVEL`] of its
+/// radius in one: the obstacle itself, and every particle close enough to reach it this step,
+/// at its speed of approach (one pass over the particles, a distance test per obstacle).
+pub fn obstacle_substeps(
+    obstacles: &[Obstacle],
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    dt: f32,
+    max_substeps: u32,
+) -> u32 {
+    let mut worst = 0.0f32;
+    let fastest = velocities
+        .iter()
+        .map(|v| v.length_squared())
+        .fold(0.0f32, f32::max)
+        .sqrt();
+    for o in obstacles.iter().filter(|o| o.radius > 0.0) {
+        let limit = OBSTACLE_TRAVEL * o.radius;
+        let mut relative = o.velocity.length();
+        let reach = o.radius + (fastest + relative) * dt;
+        let reach2 = reach * reach;
+        for (p, v) in positions.iter().zip(velocities) {
+            let d = *p - o.position;
+            let d2 = d.length_squared();
+            if d2 < reach2 && d2 > 0.0 {
+                // Only the speed of approach matters, and only from particles that can get
+                // into the disk this step: water sliding past or falling behind cannot cross it.
+                let dist = d2.sqrt();
+                let approach = -(*v - o.velocity).dot(d) / dist;
+                if dist - o.radius < approach * dt {
+                    relative = relative.max(approach);
+                }
+            }
+        }
+        worst = worst.max(relative * dt / limit);
+    }
+    if !worst.is_finite() {
+        return max_substeps.max(1);
+    }
+    (worst.ceil() as u32).clamp(1, max_substeps.max(1))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_obstacle_splits_the_step_by_its_own_size() {
+        let slow = Obstacle {
+            position: Vec2::ONE,
+            velocity: Vec2::new(4.0, 0.0),
+            radius: 0.15,
+        };
+        let dt = 1.0 / 60.0;
+        // 4 m/s over 1/60 s is 0.067 m, under 0.8 of 0.15 m: one step.
+        assert_eq!(obstacle_substeps(&[slow], &[], &[], dt, 10), 1);
+        // 20 m/s is 0.33 m a step, 2.8 times 0.12 m: three sub-steps.
+        let fast = Obstacle {
+            velocity: Vec2::new(0.0, -20.0),
+            ..slow
+        };
+        assert_eq!(obstacle_substeps(&[slow, fast], &[], &[], dt, 10), 3);
+        assert_eq!(obstacle_substeps(&[fast], &[], &[], dt, 2), 2);
+        assert_eq!(obstacle_substeps(&[], &[], &[], dt, 10), 1);
+        // A particle flying at the slow disk at 10 m/s closes at 14 m/s, 0.23 m a step: two
+        // sub-steps; the same particle far away changes nothing.
+        let near = [Vec2::new(1.2, 1.0)];
+        let far = [Vec2::new(5.0, 5.0)];
+        let v = [Vec2::new(-10.0, 0.0)];
+        assert_eq!(obstacle_substeps(&[slow], &near, &v, dt, 10), 2);
+        assert_eq!(obstacle_substeps(&[slow], &far, &v, dt, 10), 1);
+    }
 
     #[test]
     fn slow_flow_takes_one_step_and_fast_flow_splits() {

@@ -87,8 +87,16 @@ pub struct StepDiagnostics {
     pub solver_iterations: u32,
     /// Final relative residual of the last pressure solve.
     pub solver_residual: f32,
-    /// Particles inside a solid or outside the tank (should be zero).
+    /// Leaks found by the collision stage this step, summed over sub-steps, counted *before* the
+    /// correction that hides them: centres past a wall face, held inside an obstacle, tunnelled
+    /// through one, or left inside after correction (see [`super::boundary::LeakCount`]).
+    /// Should be zero.
     pub leaks: usize,
+    /// Of [`Self::leaks`], particles whose path crossed an obstacle.
+    pub tunnelled: usize,
+    /// Particles found with a NaN or infinite position or velocity this step (and removed).
+    /// Should be zero.
+    pub non_finite: usize,
     /// Dam-break front: right end of the water touching the floor, m.
     pub front_x: f32,
     /// Free-surface height next to the left wall, m.
@@ -104,13 +112,13 @@ pub struct StepDiagnostics {
 }
 
 /// The CSV header, in the column order of [`StepDiagnostics::csv_row`].
-pub const CSV_HEADER: &str = "step,t,particles,kinetic_energy,rms_speed,max_speed,volume_ratio,fluid_cells,div_max,div_rms,solver_iterations,solver_residual,leaks,front_x,surface_left,surface_right,step_ms";
+pub const CSV_HEADER: &str = "step,t,particles,kinetic_energy,rms_speed,max_speed,volume_ratio,fluid_cells,div_max,div_rms,solver_iterations,solver_residual,leaks,tunnelled,non_finite,front_x,surface_left,surface_right,substeps,step_ms";
 
 impl StepDiagnostics {
     /// One CSV row matching [`CSV_HEADER`].
     pub fn csv_row(&self) -> String {
         format!(
-            "{},{:.6},{},{:.6},{:.6},{:.6},{:.6},{},{:.6e},{:.6e},{},{:.6e},{},{:.5},{:.5},{:.5},{:.4}",
+            "{},{:.6},{},{:.6},{:.6},{:.6},{:.6},{},{:.6e},{:.6e},{},{:.6e},{},{},{},{:.5},{:.5},{:.5},{},{:.4}",
             self.step,
             self.t,
             self.particles,
@@ -124,18 +132,22 @@ impl StepDiagnostics {
             self.solver_iterations,
             self.solver_residual,
             self.leaks,
+            self.tunnelled,
+            self.non_finite,
             self.front_x,
             self.surface_left,
             self.surface_right,
+            self.substeps,
             self.step_ms
         )
     }
 
-    /// Whether any particle quantity went non-finite.
+    /// Whether any particle was found non-finite this step, or a particle quantity is.
     pub fn has_nan(&self) -> bool {
-        !(self.kinetic_energy.is_finite()
-            && self.max_speed.is_finite()
-            && self.volume_ratio.is_finite())
+        self.non_finite > 0
+            || !(self.kinetic_energy.is_finite()
+                && self.max_speed.is_finite()
+                && self.volume_ratio.is_finite())
     }
 }
 
@@ -239,6 +251,7 @@ pub fn measure(
             0.0
         },
         fluid_cells: grid.fluid_cells.len(),
+        // Particles in a solid right now; the step adds what its collision stages found.
         leaks: boundary::count_leaks(positions, obstacles, tank),
         front_x: front_position(grid),
         surface_left: surface_height(grid, 2),

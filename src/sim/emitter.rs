@@ -85,6 +85,7 @@ mod tests {
         let tank = Tank {
             min: Vec2::splat(0.1),
             max: Vec2::splat(2.0),
+            wall: 0.1,
         };
         let obstacle = Obstacle::at_rest(Vec2::new(0.5, 0.5), 0.2);
         let mut rng = StdRng::seed_from_u64(7);
@@ -106,6 +107,7 @@ mod tests {
         let tank = Tank {
             min: Vec2::ZERO,
             max: Vec2::splat(0.1),
+            wall: 0.1,
         };
         let mut rng = StdRng::seed_from_u64(1);
         let blob = spawn_blob(Vec2::splat(0.05), 10_000, 0.01, tank, &[], &mut rng);

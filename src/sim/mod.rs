@@ -45,15 +45,18 @@ pub mod separation;
 pub mod simulation;
 pub mod stability;
 pub mod step;
+pub mod sweep;
 pub mod transfer;
 
+#[cfg(test)]
+mod fault_tests;
 #[cfg(test)]
 mod physics_tests;
 
 pub use boundary::{Obstacle, Tank};
 pub use diagnostics::{CSV_HEADER, StageTimes, StepDiagnostics};
 pub use grid::{CellType, MacGrid};
-pub use params::{FluidParams, ParamError, PressureSolver, Transfer};
+pub use params::{FluidParams, ParamError, Preconditioner, PressureSolver, Transfer};
 pub use pressure::{PressureWorkspace, ProjectionStats};
 pub use scene::{Scene, SceneConfig, SceneKind, Slosh, SloshMode};
 pub use separation::ParticleHash;

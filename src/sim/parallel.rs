@@ -101,6 +101,32 @@ pub fn for_chunks2<A: Send, B: Send>(
     exec.run(jobs);
 }
 
+/// Like [`for_chunks2`], returning each chunk's result in chunk order (so that merging them is
+/// deterministic).
+pub fn map_chunks2<A: Send, B: Send, R: Send + Default>(
+    exec: &impl Executor,
+    a: &mut [A],
+    b: &mut [B],
+    f: impl Fn(usize, &mut [A], &mut [B]) -> R + Sync,
+) -> Vec<R> {
+    debug_assert_eq!(a.len(), b.len());
+    let bounds = chunk_bounds(a.len());
+    let mut out: Vec<R> = (0..CHUNKS).map(|_| R::default()).collect();
+    let f = &f;
+    let jobs: Vec<Job> = split_at_bounds(a, &bounds)
+        .into_iter()
+        .zip(split_at_bounds(b, &bounds))
+        .zip(out.iter_mut())
+        .enumerate()
+        .map(|(k, ((a, b), slot))| {
+            let start = bounds[k];
+            Box::new(move || *slot = f(start, a, b)) as Job
+        })
+        .collect();
+    exec.run(jobs);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

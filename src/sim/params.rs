@@ -33,6 +33,17 @@ pub enum PressureSolver {
     Pcg,
 }
 
+/// What [`PressureSolver::Pcg`] preconditions with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Preconditioner {
+    /// A geometric multigrid V-cycle (McAdams, Sifakis & Teran 2010): a nearly flat iteration
+    /// count at any resolution, and parallel.
+    #[default]
+    Multigrid,
+    /// Modified incomplete Cholesky (Bridson, §5.4): cheap to build, serial, more iterations.
+    Mic0,
+}
+
 /// Everything the FLIP step needs besides the grid and the particles.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FluidParams {
@@ -57,6 +68,8 @@ pub struct FluidParams {
     pub tolerance: f32,
     /// Iteration cap for [`PressureSolver::Pcg`]. Default: `200`.
     pub max_iterations: u32,
+    /// Preconditioner of [`PressureSolver::Pcg`]. Default: [`Preconditioner::Multigrid`].
+    pub preconditioner: Preconditioner,
     /// Particle separation passes per step (Müller #18); `0` switches separation off, which lets
     /// particles clump. Default: `2`.
     pub separation_iterations: u32,
@@ -92,6 +105,7 @@ impl Default for FluidParams {
             over_relaxation: 1.9,
             tolerance: 1e-2,
             max_iterations: 200,
+            preconditioner: Preconditioner::Multigrid,
             separation_iterations: 2,
             drift_compensation: true,
             drift_stiffness: 1.0,

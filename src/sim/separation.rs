@@ -123,12 +123,15 @@ impl ParticleHash {
 }
 
 /// Builds the hash and reorders the particles into hash-cell order, so that neighbours are
-/// neighbours in memory. Afterwards the hash indexes the reordered particles directly.
+/// neighbours in memory. Afterwards the hash indexes the reordered particles directly. `extra`
+/// (the kept start positions, when there are any) is permuted alongside if it has one entry per
+/// particle.
 pub fn sort_particles(
     hash: &mut ParticleHash,
     positions: &mut [Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
+    extra: &mut [Vec2],
 ) {
     hash.build(positions);
     let n = positions.len();
@@ -146,6 +149,11 @@ pub fn sort_particles(
     scratch_vec.clear();
     scratch_vec.extend(sorted.iter().map(|&k| velocities[k as usize]));
     velocities.copy_from_slice(scratch_vec);
+    if extra.len() == n {
+        scratch_vec.clear();
+        scratch_vec.extend(sorted.iter().map(|&k| extra[k as usize]));
+        extra.copy_from_slice(scratch_vec);
+    }
     if affine.len() == n {
         scratch_mat.clear();
         scratch_mat.extend(sorted.iter().map(|&k| affine[k as usize]));
@@ -311,7 +319,7 @@ mod tests {
         let mut v: Vec<Vec2> = p.iter().map(|p| *p * 2.0).collect();
         let mut a = vec![Mat2::IDENTITY; 400];
         let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.05);
-        sort_particles(&mut hash, &mut p, &mut v, &mut a);
+        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
         assert!(
             p.iter().zip(&v).all(|(p, v)| *v == *p * 2.0),
             "velocities no longer match positions"
@@ -358,7 +366,7 @@ mod tests {
             let mut v = vec![Vec2::ZERO; p.len()];
             let mut a = vec![Mat2::ZERO; p.len()];
             let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-            sort_particles(&mut hash, &mut p, &mut v, &mut a);
+            sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
             if threads {
                 separate_particles(&mut hash, &mut p, 0.01, 4, &ScopedThreads);
             } else {
@@ -395,7 +403,7 @@ mod tests {
         let mut v = vec![Vec2::ZERO; 4];
         let mut a = vec![Mat2::ZERO; 4];
         let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-        sort_particles(&mut hash, &mut p, &mut v, &mut a);
+        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
         separate_particles(&mut hash, &mut p, 0.01, 1, &ScopedThreads);
         assert!((p[0].distance(p[1]) - 0.02).abs() < 1e-5, "{:?}", p);
         assert!((p[2].distance(p[3]) - 0.02).abs() < 1e-5, "{:?}", p);

@@ -4,6 +4,7 @@
 //! stages of [`super::step`] per sub-step, then measure. The sandbox runs the same stage functions
 //! as ECS systems in the same order (on Bevy's task pool; here serially, with identical results).
 
+use super::boundary::LeakCount;
 use super::diagnostics::elapsed_ms;
 use super::parallel::Serial;
 use super::{
@@ -80,18 +81,33 @@ impl Simulation {
     /// Advances by `dt` seconds, in as many sub-steps as the CFL rule asks.
     pub fn step(&mut self, dt: f32) -> &StepDiagnostics {
         let start = Instant::now();
+        // What arrived between steps (an edit, a user's NaN) is checked before anything reads it.
+        let mut non_finite =
+            step::cull(&mut self.positions, &mut self.velocities, &mut self.affine);
         let gravity = self.gravity();
         self.params.gravity = gravity;
         let speed = step::max_speed(&self.velocities, &self.obstacles, gravity, dt);
         let h = self.state.grid.cell_size;
-        let n = cfl::substeps(speed, dt, h, self.params.max_cfl, self.params.max_substeps);
+        let max = self.params.max_substeps;
+        let n = cfl::substeps(speed, dt, h, self.params.max_cfl, max).max(cfl::obstacle_substeps(
+            &self.obstacles,
+            &self.positions,
+            &self.velocities,
+            dt,
+            max,
+        ));
         let sub_dt = dt / n as f32;
         let mut times = StageTimes::default();
         let mut iterations = 0;
         let mut last = ProjectionStats::default();
+        let mut leaks = LeakCount::default();
         for _ in 0..n {
-            last = self.substep(sub_dt, &mut times);
+            let (stats, found) = self.substep(sub_dt, &mut times);
+            last = stats;
+            leaks += found;
             iterations += last.iterations;
+            // What the sub-step produced is checked before anything reads it.
+            non_finite += step::cull(&mut self.positions, &mut self.velocities, &mut self.affine);
         }
         self.time += dt as f64;
         self.steps += 1;
@@ -103,6 +119,9 @@ impl Simulation {
         d.div_max = last.div_max;
         d.div_rms = last.div_rms;
         d.substeps = n;
+        d.leaks = leaks.total();
+        d.tunnelled = leaks.tunnelled;
+        d.non_finite = non_finite;
         d.stages = times;
         d.step_ms = elapsed_ms(start);
         self.diagnostics = d;
@@ -110,7 +129,7 @@ impl Simulation {
     }
 
     /// The seven stages once.
-    fn substep(&mut self, dt: f32, times: &mut StageTimes) -> ProjectionStats {
+    fn substep(&mut self, dt: f32, times: &mut StageTimes) -> (ProjectionStats, LeakCount) {
         let params = &self.params;
         let state = &mut self.state;
         let (pos, vel, aff) = (
@@ -128,7 +147,7 @@ impl Simulation {
         step::separate(state, pos, params, &Serial);
         times.separate += elapsed_ms(t);
         let t = Instant::now();
-        step::collide(state, pos, vel, &self.obstacles, params, dt, &Serial);
+        let leaks = step::collide(state, pos, vel, &self.obstacles, params, dt, &Serial);
         times.collide += elapsed_ms(t);
         let t = Instant::now();
         step::to_grid(state, pos, vel, aff, params, &Serial);
@@ -137,12 +156,12 @@ impl Simulation {
         step::update_density(state, pos, &Serial);
         times.density += elapsed_ms(t);
         let t = Instant::now();
-        let stats = step::project(state, params, dt);
+        let stats = step::project(state, params, dt, &Serial);
         times.project += elapsed_ms(t);
         let t = Instant::now();
         step::to_particles(state, pos, vel, aff, params, &Serial);
         times.to_particles += elapsed_ms(t);
-        stats
+        (stats, leaks)
     }
 
     /// Measures the current state (without solver figures or timings).

@@ -6,8 +6,8 @@
 //! defaults must stay bounded; the known-bad settings must be *visible* in the diagnostics
 //! (volume loss, divergence) rather than corrupt the state silently.
 
+use super::sweep::SweepPath;
 use super::{PressureSolver, SceneConfig, SceneKind, Simulation, StepDiagnostics};
-use glam::Vec2;
 
 /// One failure-prone setting.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -71,8 +71,10 @@ pub struct StabilityRow {
     pub final_volume: f32,
     /// Mean divergence RMS after projection, 1/s.
     pub div_rms: f32,
-    /// Most leaks in any step.
+    /// Leaks counted over the whole run.
     pub leaks: usize,
+    /// Non-finite particles found over the whole run.
+    pub non_finite: usize,
     /// Whether any step produced NaN.
     pub nan: bool,
     /// Most sub-steps in a step.
@@ -106,21 +108,19 @@ pub fn run_case(case: StabilityCase, resolution: u32, seconds: f32) -> Stability
         StabilityCase::FastObstacle => drag_speed = 20.0,
     }
     // The drag: back and forth along a line through the water, like a hand on the mouse.
-    let size = sim.state.grid.interior_size();
-    let (left, right) = (
-        Vec2::new(0.15 * size.x, 0.3 * size.y),
-        Vec2::new(0.85 * size.x, 0.3 * size.y),
+    let grid = &sim.state.grid;
+    let mut path = SweepPath::across(
+        grid.interior_min(),
+        grid.interior_size(),
+        sim.obstacles[0].position,
+        drag_speed,
     );
-    sim.obstacles[0].position = left;
-    let mut heading = right;
     let steps = (seconds / dt).round() as usize;
     let mut history: Vec<StepDiagnostics> = Vec::with_capacity(steps);
     for _ in 0..steps {
+        let target = path.advance(dt);
         let o = &mut sim.obstacles[0];
-        if o.position.distance(heading) < drag_speed * dt {
-            heading = if heading == right { left } else { right };
-        }
-        o.velocity = (heading - o.position).normalize_or_zero() * drag_speed;
+        o.velocity = (target - o.position) / dt;
         history.push(*sim.step(dt));
     }
     let n = history.len().max(1) as f32;
@@ -132,7 +132,8 @@ pub fn run_case(case: StabilityCase, resolution: u32, seconds: f32) -> Stability
         }),
         final_volume: history.last().map(|d| d.volume_ratio).unwrap_or(0.0),
         div_rms: history.iter().map(|d| d.div_rms).sum::<f32>() / n,
-        leaks: history.iter().map(|d| d.leaks).max().unwrap_or(0),
+        leaks: history.iter().map(|d| d.leaks).sum(),
+        non_finite: history.iter().map(|d| d.non_finite).sum(),
         nan: history.iter().any(|d| d.has_nan()),
         substeps: history.iter().map(|d| d.substeps).max().unwrap_or(0),
         step_ms: history.iter().map(|d| d.step_ms).sum::<f32>() / n,

@@ -9,7 +9,7 @@
 //! [`Simulation`](super::Simulation) runs the same functions in the same order for headless use.
 //! Results never depend on the executor.
 
-use super::parallel::{Executor, for_chunks2};
+use super::parallel::{Executor, for_chunks2, map_chunks2};
 use super::transfer::SplatBuffers;
 use super::{
     FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank,
@@ -137,7 +137,13 @@ pub fn sort(
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
 ) {
-    separation::sort_particles(&mut state.hash, positions, velocities, affine);
+    separation::sort_particles(
+        &mut state.hash,
+        positions,
+        velocities,
+        affine,
+        &mut state.start_positions,
+    );
 }
 
 /// Stage 2: push overlapping particles apart (skipped when `collisions` is off).
@@ -158,7 +164,8 @@ pub fn separate(
     }
 }
 
-/// Stage 3: obstacles and walls on the particles, obstacles marked solid on the grid.
+/// Stage 3: obstacles and walls on the particles, obstacles marked solid on the grid. Returns
+/// what the correction had to repair, counted before it did ([`boundary::LeakCount`]).
 pub fn collide(
     state: &mut FluidState,
     positions: &mut [Vec2],
@@ -167,24 +174,108 @@ pub fn collide(
     params: &FluidParams,
     dt: f32,
     exec: &impl Executor,
-) {
+) -> boundary::LeakCount {
     let stop_at_walls = !params.fluid_solve;
     let (tank, radius) = (state.tank, state.particle_radius);
     let solids: &[Obstacle] = if params.collisions { obstacles } else { &[] };
     let reach = if params.collisions { radius } else { 0.0 };
     let start = &state.start_positions;
-    for_chunks2(exec, positions, velocities, |first, pos, vel| {
-        boundary::collide_particles(pos, vel, solids, tank, reach, stop_at_walls);
-        if start.len() >= first + pos.len() && dt > 0.0 {
+    let dv = if params.fluid_solve {
+        params.gravity * dt
+    } else {
+        Vec2::ZERO
+    };
+    let counts = map_chunks2(exec, positions, velocities, |first, pos, vel| {
+        let kept = start.get(first..first + pos.len()).unwrap_or(&[]);
+        let motion = boundary::SubstepMotion {
+            dt,
+            dv,
+            start: kept,
+            escape: radius + tank.wall * (1.0 + params.max_cfl),
+        };
+        let count = boundary::collide_particles(
+            pos,
+            vel,
+            motion,
+            obstacles,
+            solids,
+            tank,
+            reach,
+            stop_at_walls,
+        );
+        if !kept.is_empty() && dt > 0.0 {
             // Corrections may only take energy out: the implied velocity is capped at the speed
             // the particle had, or deep overlaps in a pile would be shot apart.
-            for ((v, p), p0) in vel.iter_mut().zip(pos.iter()).zip(&start[first..]) {
+            for ((v, p), p0) in vel.iter_mut().zip(pos.iter()).zip(kept) {
                 let implied = (*p - *p0) / dt;
                 *v = implied.clamp_length_max(v.length());
             }
         }
+        count
     });
     boundary::mark_solids(&mut state.grid, obstacles);
+    let mut total = boundary::LeakCount::default();
+    for c in counts {
+        total += c;
+    }
+    total
+}
+
+/// Whether particle `k` holds a NaN or infinite position or velocity.
+#[inline]
+pub fn is_non_finite(positions: &[Vec2], velocities: &[Vec2], k: usize) -> bool {
+    !(positions[k].is_finite() && velocities[k].is_finite())
+}
+
+/// Counts particles with a non-finite position or velocity, in parallel chunks. The caller
+/// removes them ([`cull`] for plain vectors; the ECS despawns the entities).
+pub fn count_non_finite(
+    positions: &mut [Vec2],
+    velocities: &mut [Vec2],
+    exec: &impl Executor,
+) -> usize {
+    map_chunks2(exec, positions, velocities, |_, p, v| {
+        p.iter()
+            .zip(v.iter())
+            .filter(|(p, v)| !(p.is_finite() && v.is_finite()))
+            .count()
+    })
+    .into_iter()
+    .sum()
+}
+
+/// Removes every particle with a non-finite position or velocity from plain vectors, keeping
+/// the order of the rest; returns how many went. A NaN is an error to report, not a state to
+/// repair: left in, one NaN particle poisons the grid and with it every particle.
+pub fn cull(
+    positions: &mut Vec<Vec2>,
+    velocities: &mut Vec<Vec2>,
+    affine: &mut Vec<Mat2>,
+) -> usize {
+    let n = positions.len();
+    let all_finite = positions
+        .iter()
+        .zip(velocities.iter())
+        .all(|(p, v)| p.is_finite() && v.is_finite());
+    if all_finite {
+        return 0;
+    }
+    let keep: Vec<bool> = (0..n)
+        .map(|k| !is_non_finite(positions, velocities, k))
+        .collect();
+    let gone = keep.iter().filter(|k| !**k).count();
+    if gone == 0 {
+        return 0;
+    }
+    let mut it = keep.iter();
+    positions.retain(|_| *it.next().unwrap_or(&true));
+    let mut it = keep.iter();
+    velocities.retain(|_| *it.next().unwrap_or(&true));
+    if affine.len() == n {
+        let mut it = keep.iter();
+        affine.retain(|_| *it.next().unwrap_or(&true));
+    }
+    gone
 }
 
 /// Stage 4: particle velocities onto the grid, cell typing.
@@ -217,9 +308,14 @@ pub fn update_density(state: &mut FluidState, positions: &[Vec2], exec: &impl Ex
 }
 
 /// Stage 6: pressure projection.
-pub fn project(state: &mut FluidState, params: &FluidParams, dt: f32) -> ProjectionStats {
+pub fn project(
+    state: &mut FluidState,
+    params: &FluidParams,
+    dt: f32,
+    exec: &impl Executor,
+) -> ProjectionStats {
     let stats = if params.fluid_solve {
-        pressure::project(&mut state.grid, &mut state.pressure, params, dt)
+        pressure::project(&mut state.grid, &mut state.pressure, params, dt, exec)
     } else {
         ProjectionStats::default()
     };

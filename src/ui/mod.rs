@@ -2,8 +2,8 @@
 //! resources only; the fixed systems pick the changes up on their next step.
 
 use crate::fluid::{
-    FluidDiagnostics, FluidGrid, FluidInput, FluidMessages, FluidSettings, SceneSettings, SimClock,
-    SloshSettings, StepControl,
+    FluidDiagnostics, FluidGrid, FluidInput, FluidMessages, FluidSettings, MAX_PARTICLE_CAP,
+    SceneSettings, SimClock, SloshSettings, StepControl,
 };
 use crate::input::{PointerState, SpawnSettings};
 use crate::pacing::{Pacing, PacingSettings};
@@ -152,6 +152,12 @@ fn panel(
             });
             ui.label(format!("solver: {} iterations, residual {:.1e}", d.solver_iterations, d.solver_residual));
             ui.label(format!("volume ratio {:.4}   divergence RMS {:.2e} 1/s", d.volume_ratio, d.div_rms));
+            let faults = diagnostics.total_leaks + diagnostics.total_non_finite;
+            let fault_colour = if faults > 0 { egui::Color32::from_rgb(255, 110, 90) } else { ui.visuals().text_color() };
+            ui.colored_label(fault_colour, format!(
+                "leaks {} (since load {})   non-finite {} (since load {})",
+                d.leaks, diagnostics.total_leaks, d.non_finite, diagnostics.total_non_finite
+            )).on_hover_text("counted before the collision stage repairs them: particles past a wall, held inside or tunnelled through an obstacle; NaN or infinite particles are removed");
             match pointer.world {
                 Some(p) => ui.label(format!("cursor ({:.3}, {:.3}) m", p.x, p.y)),
                 None => ui.label("cursor: outside"),
@@ -208,6 +214,7 @@ fn panel(
                 ui.add(egui::Slider::new(&mut settings.over_relaxation, 1.0..=1.99).text("over-relaxation"));
             } else {
                 ui.add(egui::Slider::new(&mut settings.tolerance, 1e-6..=1e-1).logarithmic(true).text("tolerance"));
+                ui.checkbox(&mut settings.mic0, "MIC(0) preconditioner (else multigrid)");
             }
             ui.add(egui::Slider::new(&mut settings.separation_iterations, 0..=10).text("separation passes"));
             ui.checkbox(&mut settings.drift_compensation, "drift compensation");
@@ -233,7 +240,7 @@ fn panel(
 
             ui.separator();
             ui.add(egui::Slider::new(&mut spawn.count, 1..=5000).logarithmic(true).text("spawn count"));
-            ui.add(egui::Slider::new(&mut settings.max_particles, 1000..=1_000_000).logarithmic(true).text("particle cap"));
+            ui.add(egui::Slider::new(&mut settings.max_particles, 1000..=MAX_PARTICLE_CAP).logarithmic(true).text("particle cap"));
             ui.horizontal(|ui| {
                 if ui.button("add obstacle").clicked()
                     && let Some(grid) = &grid

@@ -14,9 +14,11 @@
 //!
 //! Only fluid cells are visited ([`MacGrid::fluid_cells`]): air and solid cells cost nothing.
 
+pub mod multigrid;
 pub mod pcg;
 pub mod sor;
 
+use super::parallel::Executor;
 use super::{CellType, FluidParams, MacGrid, PressureSolver};
 
 /// The Poisson system of one projection, stored per cell (zero outside the fluid).
@@ -108,6 +110,7 @@ pub fn project(
     workspace: &mut PressureWorkspace,
     params: &FluidParams,
     dt: f32,
+    exec: &impl Executor,
 ) -> ProjectionStats {
     let n = grid.len();
     let nx = grid.nx;
@@ -176,8 +179,16 @@ pub fn project(
                 &mut workspace.pcg,
                 &mut grid.pressure,
                 &grid.fluid_cells,
-                params.tolerance,
-                params.max_iterations,
+                pcg::GridShape {
+                    cell_type: &grid.cell_type,
+                    ny: grid.ny,
+                },
+                pcg::PcgSettings {
+                    tolerance: params.tolerance,
+                    max_iterations: params.max_iterations,
+                    preconditioner: params.preconditioner,
+                },
+                exec,
             );
             (out.iterations, out.residual)
         }
@@ -228,6 +239,7 @@ fn apply_pressure_gradient(grid: &mut MacGrid) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::parallel::Serial;
     use super::*;
     use glam::Vec2;
 
@@ -275,6 +287,7 @@ mod tests {
                 &mut PressureWorkspace::default(),
                 &params,
                 1.0 / 60.0,
+                &Serial,
             );
             let after = max_div(&grid);
             assert!(
@@ -303,6 +316,7 @@ mod tests {
             &mut PressureWorkspace::default(),
             &params,
             1.0 / 60.0,
+            &Serial,
         );
         let mut grid = messy_grid();
         let sor = FluidParams {
@@ -315,6 +329,7 @@ mod tests {
             &mut PressureWorkspace::default(),
             &sor,
             1.0 / 60.0,
+            &Serial,
         );
         assert!(pcg.iterations < 60, "PCG took {}", pcg.iterations);
         assert!(

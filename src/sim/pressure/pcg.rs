@@ -1,15 +1,21 @@
-//! Conjugate gradient with a modified incomplete Cholesky preconditioner, MIC(0).
+//! Preconditioned conjugate gradients, with a multigrid V-cycle or MIC(0) as the preconditioner.
 //!
 //! Bridson, *Fluid Simulation for Computer Graphics* (2nd ed., §5.4): the Poisson matrix is
-//! symmetric positive definite on any fluid region that touches air, so CG converges, and MIC(0)
-//! with tuning constant τ = 0.97 and safety σ = 0.25 cuts the iteration count to roughly the
-//! square root of plain CG's. The solve is warm-started from the previous step's pressure and
-//! stops when the largest residual falls below `tolerance × max|b|`.
+//! symmetric positive definite on any fluid region that touches air, so CG converges. MIC(0)
+//! (modified incomplete Cholesky, tuning constant τ = 0.97, safety σ = 0.25) cuts the iteration
+//! count to roughly the square root of plain CG's, but its triangular solves are serial and its
+//! count still grows with the grid. A multigrid V-cycle ([`super::multigrid`], McAdams et al.
+//! 2010) keeps the count nearly flat and runs in parallel. The solve is warm-started from the
+//! previous step's pressure and stops when the largest residual falls below
+//! `tolerance × max|b|`.
 //!
 //! All vectors are full-grid arrays kept at zero outside the fluid, so the stencils need no
 //! branches; only fluid cells are visited.
 
 use super::PressureSystem;
+use super::multigrid::Multigrid;
+use crate::sim::parallel::Executor;
+use crate::sim::{CellType, Preconditioner};
 
 const TUNING: f32 = 0.97;
 const SAFETY: f32 = 0.25;
@@ -21,6 +27,27 @@ pub struct PcgBuffers {
     residual: Vec<f32>,
     aux: Vec<f32>,
     search: Vec<f32>,
+    multigrid: Multigrid,
+}
+
+/// What the solve aims for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PcgSettings {
+    /// Relative max-norm residual to reach.
+    pub tolerance: f32,
+    /// Iteration cap.
+    pub max_iterations: u32,
+    /// Which preconditioner.
+    pub preconditioner: Preconditioner,
+}
+
+/// The fine grid's cell types and height, for the multigrid levels.
+#[derive(Clone, Copy, Debug)]
+pub struct GridShape<'a> {
+    /// Cell types of the fine grid.
+    pub cell_type: &'a [CellType],
+    /// Cells up.
+    pub ny: usize,
 }
 
 /// How a PCG solve ended.
@@ -45,9 +72,15 @@ pub fn solve_pcg(
     buffers: &mut PcgBuffers,
     pressure: &mut [f32],
     fluid_cells: &[u32],
-    tolerance: f32,
-    max_iterations: u32,
+    shape: GridShape,
+    settings: PcgSettings,
+    exec: &impl Executor,
 ) -> PcgOutcome {
+    let PcgSettings {
+        tolerance,
+        max_iterations,
+        preconditioner,
+    } = settings;
     let n = pressure.len();
     for v in [
         &mut buffers.precon,
@@ -74,6 +107,7 @@ pub fn solve_pcg(
         residual: r,
         aux: z,
         search: s,
+        multigrid,
     } = buffers;
 
     for &c in fluid_cells {
@@ -87,8 +121,24 @@ pub fn solve_pcg(
             residual: r_max / b_max,
         };
     }
-    build_preconditioner(system, fluid_cells, precon);
-    let mut sigma = apply_preconditioner(system, fluid_cells, precon, r, z);
+    match preconditioner {
+        Preconditioner::Mic0 => build_preconditioner(system, fluid_cells, precon),
+        Preconditioner::Multigrid => multigrid.build(system, shape.cell_type, shape.ny),
+    }
+    let precon = &*precon;
+    let mut precondition = |r: &[f32], z: &mut [f32]| -> f64 {
+        match preconditioner {
+            Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, z),
+            Preconditioner::Multigrid => {
+                multigrid.apply(r, z, exec);
+                fluid_cells
+                    .iter()
+                    .map(|&c| z[c as usize] as f64 * r[c as usize] as f64)
+                    .sum()
+            }
+        }
+    };
+    let mut sigma = precondition(r, z);
     for &c in fluid_cells {
         s[c as usize] = z[c as usize];
     }
@@ -118,7 +168,7 @@ pub fn solve_pcg(
         if r_max <= goal {
             break;
         }
-        let sigma_new = apply_preconditioner(system, fluid_cells, precon, r, z);
+        let sigma_new = precondition(r, z);
         let beta = (sigma_new / sigma) as f32;
         for &c in fluid_cells {
             let c = c as usize;
@@ -206,13 +256,22 @@ mod tests {
             system.rhs[c as usize] = 1.0;
         }
         let mut p = vec![0.0; n];
+        let types = vec![CellType::Fluid; n];
         let out = solve_pcg(
             &system,
             &mut PcgBuffers::default(),
             &mut p,
             &cells,
-            1e-6,
-            50,
+            GridShape {
+                cell_type: &types,
+                ny: 3,
+            },
+            PcgSettings {
+                tolerance: 1e-6,
+                max_iterations: 50,
+                preconditioner: Preconditioner::Mic0,
+            },
+            &crate::sim::parallel::Serial,
         );
         for k in 1..6 {
             let exact = (k * (6 - k)) as f32 / 2.0;

@@ -1,0 +1,519 @@
+//! A geometric multigrid V-cycle as the preconditioner of conjugate gradients (MGPCG).
+//!
+//! McAdams, Sifakis & Teran, *A parallel multigrid Poisson solver for fluids simulation on large
+//! grids* (SCA 2010): one V-cycle is a symmetric, nearly resolution-independent approximation of
+//! `A⁻¹`, so CG preconditioned with it needs a handful of iterations at any resolution, where
+//! MIC(0)'s count grows with the grid (and its triangular solves cannot run in parallel).
+//!
+//! - **Levels.** Each coarser level halves the cells. A coarse cell is *air* (pressure zero) if any
+//!   of its four children is air, else *fluid* if any child is fluid, else *solid*, as McAdams et
+//!   al. do: Dirichlet conditions win, so the coarse free surface never sinks into the water. Every
+//!   level is re-discretised with the same 5-point stencil as the finest (`diag` = open
+//!   neighbours, `−1` to each fluid neighbour). Levels carry a ring of solid cells, so stencils need
+//!   no bounds checks.
+//! - **Transfers.** Prolongation `P` is bilinear (weights 9/16, 3/16, 3/16, 1/16 from the four
+//!   nearest coarse cells) and restriction is its transpose `Pᵀ`. With spacing `2h` the
+//!   re-discretised operator is four times the fine one, and `Pᵀ` sums four times the weight an
+//!   average would, so no further scaling is needed.
+//! - **Smoothing.** Red-black Gauss–Seidel: red then black before the coarse correction, black
+//!   then red after it. With `R = Pᵀ` and a coarsest solve of equally mirrored sweeps, the V-cycle
+//!   is a symmetric linear operator, which CG requires.
+//! - **Parallel and deterministic.** Within one colour no cell reads another of its colour, so a
+//!   sweep can be cut into chunks on any executor with bit-identical results; restriction and
+//!   prolongation gather per output cell. Only levels big enough to pay for the hand-off run on
+//!   the executor.
+
+use super::PressureSystem;
+use crate::sim::CellType;
+use crate::sim::parallel::{Executor, Job};
+
+/// Pre- and post-smoothing sweeps (each a red and a black half-sweep) per level.
+const SMOOTHING: usize = 2;
+/// Mirrored sweep pairs on the coarsest level.
+const COARSE_SWEEPS: usize = 12;
+/// Levels stop when a level would have fewer fluid cells than this (or fewer than 4 cells across).
+const COARSEST_CELLS: usize = 64;
+/// Cells a colour must have before its sweeps are handed to the executor.
+const PARALLEL_CELLS: usize = 16_384;
+/// Pieces a parallel sweep is cut into (results do not depend on it).
+const PIECES: usize = 8;
+
+const FLUID: u8 = 0;
+const AIR: u8 = 1;
+const SOLID: u8 = 2;
+
+/// One grid level: its cell kinds, stencil and vectors.
+#[derive(Clone, Debug, Default)]
+struct Level {
+    nx: usize,
+    ny: usize,
+    kind: Vec<u8>,
+    diag: Vec<f32>,
+    inv_diag: Vec<f32>,
+    red: Vec<u32>,
+    black: Vec<u32>,
+    /// Fluid cells in row order.
+    cells: Vec<u32>,
+    x: Vec<f32>,
+    b: Vec<f32>,
+    r: Vec<f32>,
+    /// Per-piece results of a parallel half-sweep, reused.
+    pieces: Vec<Vec<f32>>,
+}
+
+impl Level {
+    fn resize(&mut self, nx: usize, ny: usize) {
+        self.nx = nx;
+        self.ny = ny;
+        let n = nx * ny;
+        self.kind.clear();
+        self.kind.resize(n, SOLID);
+        for v in [
+            &mut self.diag,
+            &mut self.inv_diag,
+            &mut self.x,
+            &mut self.b,
+            &mut self.r,
+        ] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+    }
+
+    /// Builds the stencil and the colour lists from `kind`.
+    fn build_stencil(&mut self) {
+        let nx = self.nx;
+        self.red.clear();
+        self.black.clear();
+        self.cells.clear();
+        for j in 1..self.ny - 1 {
+            for i in 1..nx - 1 {
+                let c = i + j * nx;
+                if self.kind[c] != FLUID {
+                    continue;
+                }
+                let open = |k: usize| (self.kind[k] != SOLID) as u32 as f32;
+                let diag = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+                self.diag[c] = diag;
+                if diag == 0.0 {
+                    // Walled in on all sides: no equation.
+                    self.kind[c] = SOLID;
+                    continue;
+                }
+                self.inv_diag[c] = 1.0 / diag;
+                self.cells.push(c as u32);
+                if (i + j) % 2 == 0 {
+                    self.red.push(c as u32);
+                } else {
+                    self.black.push(c as u32);
+                }
+            }
+        }
+    }
+}
+
+/// The level hierarchy, rebuilt every projection and reused between them.
+#[derive(Clone, Debug, Default)]
+pub struct Multigrid {
+    levels: Vec<Level>,
+    used: usize,
+}
+
+/// Coarse index of fine index `i` (coarse cell `I ≥ 1` covers fine cells `2I − 2` and `2I − 1`).
+#[inline]
+fn parent(i: usize) -> usize {
+    i / 2 + 1
+}
+
+impl Multigrid {
+    /// Builds the levels for the system of the fine grid (`cell_type` with `system`'s stencil).
+    pub fn build(&mut self, system: &PressureSystem, cell_type: &[CellType], ny: usize) {
+        let nx = system.nx;
+        if self.levels.is_empty() {
+            self.levels.push(Level::default());
+        }
+        {
+            let fine = &mut self.levels[0];
+            fine.resize(nx, ny);
+            for (k, (&t, &d)) in fine.kind.iter_mut().zip(cell_type.iter().zip(&system.diag)) {
+                *k = match t {
+                    CellType::Fluid if d > 0.0 => FLUID,
+                    CellType::Air => AIR,
+                    _ => SOLID,
+                };
+            }
+            fine.build_stencil();
+        }
+        let mut used = 1;
+        loop {
+            let (fnx, fny, fluid) = {
+                let f = &self.levels[used - 1];
+                (f.nx, f.ny, f.cells.len())
+            };
+            let (cnx, cny) = (fnx.div_ceil(2) + 2, fny.div_ceil(2) + 2);
+            if fluid < COARSEST_CELLS * 4 || cnx < 6 || cny < 6 {
+                break;
+            }
+            if self.levels.len() == used {
+                self.levels.push(Level::default());
+            }
+            let (done, rest) = self.levels.split_at_mut(used);
+            let (fine, coarse) = (&done[used - 1], &mut rest[0]);
+            coarse.resize(cnx, cny);
+            // Children vote: any air makes the parent air, else any fluid makes it fluid.
+            for k in coarse.kind.iter_mut() {
+                *k = u8::MAX;
+            }
+            for j in 0..fny {
+                for i in 0..fnx {
+                    let child = fine.kind[i + j * fnx];
+                    let c = parent(i) + parent(j) * cnx;
+                    let k = &mut coarse.kind[c];
+                    *k = match (*k, child) {
+                        (_, AIR) | (AIR, _) => AIR,
+                        (_, FLUID) | (FLUID, _) => FLUID,
+                        _ => SOLID,
+                    };
+                }
+            }
+            for j in 0..cny {
+                for i in 0..cnx {
+                    let c = i + j * cnx;
+                    let ring = i == 0 || j == 0 || i == cnx - 1 || j == cny - 1;
+                    if ring || coarse.kind[c] == u8::MAX {
+                        coarse.kind[c] = SOLID;
+                    }
+                }
+            }
+            coarse.build_stencil();
+            used += 1;
+        }
+        self.used = used;
+    }
+
+    /// Levels in use (1 means no coarsening: the V-cycle is smoothing only).
+    pub fn depth(&self) -> usize {
+        self.used
+    }
+
+    /// `z ← M⁻¹·r`: one V-cycle from zero. `r` and `z` are fine-grid vectors, zero outside the
+    /// fluid.
+    pub fn apply(&mut self, r: &[f32], z: &mut [f32], exec: &impl Executor) {
+        let fine = &mut self.levels[0];
+        fine.b.copy_from_slice(r);
+        self.cycle(0, exec);
+        z.copy_from_slice(&self.levels[0].x);
+    }
+
+    fn cycle(&mut self, l: usize, exec: &impl Executor) {
+        let last = l + 1 == self.used;
+        {
+            let level = &mut self.levels[l];
+            for &c in &level.cells {
+                level.x[c as usize] = 0.0;
+            }
+            let sweeps = if last { COARSE_SWEEPS } else { SMOOTHING };
+            for _ in 0..sweeps {
+                sweep(level, true, exec);
+                sweep(level, false, exec);
+            }
+            if last {
+                for _ in 0..sweeps {
+                    sweep(level, false, exec);
+                    sweep(level, true, exec);
+                }
+                return;
+            }
+            residual(level, exec);
+        }
+        {
+            let (done, rest) = self.levels.split_at_mut(l + 1);
+            restrict(&done[l], &mut rest[0]);
+        }
+        self.cycle(l + 1, exec);
+        {
+            let (done, rest) = self.levels.split_at_mut(l + 1);
+            prolong(&rest[0], &mut done[l], exec);
+        }
+        let level = &mut self.levels[l];
+        for _ in 0..SMOOTHING {
+            sweep(level, false, exec);
+            sweep(level, true, exec);
+        }
+    }
+}
+
+/// One Gauss–Seidel half-sweep over the red (or black) cells.
+fn sweep(level: &mut Level, red: bool, exec: &impl Executor) {
+    let Level {
+        nx,
+        inv_diag,
+        red: reds,
+        black,
+        x,
+        b,
+        pieces,
+        ..
+    } = level;
+    let cells: &[u32] = if red { reds } else { black };
+    let nx = *nx;
+    let update =
+        |x: &[f32], c: usize| (b[c] + x[c - 1] + x[c + 1] + x[c - nx] + x[c + nx]) * inv_diag[c];
+    if cells.len() < PARALLEL_CELLS {
+        for &c in cells {
+            let c = c as usize;
+            x[c] = update(x, c);
+        }
+        return;
+    }
+    // Each piece computes its cells' new values from the other colour only, into its own
+    // buffer; the values are written back afterwards.
+    pieces.resize_with(PIECES, Vec::new);
+    let out = pieces;
+    {
+        let x = &*x;
+        let update = &update;
+        let per = cells.len().div_ceil(PIECES);
+        let jobs: Vec<Job> = cells
+            .chunks(per)
+            .zip(out.iter_mut())
+            .map(|(piece, buf)| {
+                Box::new(move || {
+                    buf.clear();
+                    buf.extend(piece.iter().map(|&c| update(x, c as usize)));
+                }) as Job
+            })
+            .collect();
+        exec.run(jobs);
+    }
+    let per = cells.len().div_ceil(PIECES);
+    for (piece, buf) in cells.chunks(per).zip(out.iter()) {
+        for (&c, &v) in piece.iter().zip(buf) {
+            x[c as usize] = v;
+        }
+    }
+}
+
+/// `r ← b − A·x` over the fluid cells (zero elsewhere).
+fn residual(level: &mut Level, _exec: &impl Executor) {
+    let nx = level.nx;
+    let Level {
+        cells,
+        diag,
+        x,
+        b,
+        r,
+        ..
+    } = level;
+    for &c in cells.iter() {
+        let c = c as usize;
+        r[c] = b[c] - (diag[c] * x[c] - (x[c - 1] + x[c + 1] + x[c - nx] + x[c + nx]));
+    }
+}
+
+/// The bilinear weights of fine index `i` on its parent and on the coarse neighbour on its side.
+#[inline]
+fn side(i: usize) -> (usize, usize) {
+    let p = parent(i);
+    // Even fine cells lie in the low half of their parent, odd ones in the high half.
+    if i.is_multiple_of(2) {
+        (p, p - 1)
+    } else {
+        (p, p + 1)
+    }
+}
+
+/// The four coarse cells fine cell `c` interpolates from, with weights 9/16, 3/16, 3/16, 1/16.
+///
+/// A solid coarse neighbour has no value (a wall is a zero-flux, not a zero-pressure, boundary),
+/// so its weight goes to the parent instead: the correction is extended flat into the wall
+/// rather than pulled to zero there, which would act like a free surface. Air neighbours keep
+/// their weight (pressure zero).
+#[inline]
+fn stencil(fine_nx: usize, coarse: &Level, c: usize) -> [usize; 4] {
+    let cnx = coarse.nx;
+    let (i, j) = (c % fine_nx, c / fine_nx);
+    let ((pi, si), (pj, sj)) = (side(i), side(j));
+    let solid = |ci: usize, cj: usize| coarse.kind[ci + cj * cnx] == SOLID;
+    let sx = if solid(si, pj) { pi } else { si };
+    let sy = if solid(pi, sj) { pj } else { sj };
+    let (dx, dy) = if solid(sx, sy) { (pi, pj) } else { (sx, sy) };
+    [pi + pj * cnx, sx + pj * cnx, pi + sy * cnx, dx + dy * cnx]
+}
+
+const WEIGHTS: [f32; 4] = [0.5625, 0.1875, 0.1875, 0.0625];
+
+/// `b_coarse ← Pᵀ·r_fine` over the coarse fluid cells.
+fn restrict(fine: &Level, coarse: &mut Level) {
+    coarse.b.fill(0.0);
+    for &c in &fine.cells {
+        let c = c as usize;
+        let v = fine.r[c];
+        let at = stencil(fine.nx, coarse, c);
+        for (k, w) in at.into_iter().zip(WEIGHTS) {
+            coarse.b[k] += w * v;
+        }
+    }
+    for (b, &k) in coarse.b.iter_mut().zip(&coarse.kind) {
+        if k != FLUID {
+            *b = 0.0;
+        }
+    }
+}
+
+/// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid).
+fn prolong(coarse: &Level, fine: &mut Level, _exec: &impl Executor) {
+    let xc = &coarse.x;
+    let nx = fine.nx;
+    for &c in &fine.cells {
+        let c = c as usize;
+        let at = stencil(nx, coarse, c);
+        fine.x[c] += WEIGHTS[0] * xc[at[0]]
+            + WEIGHTS[1] * xc[at[1]]
+            + WEIGHTS[2] * xc[at[2]]
+            + WEIGHTS[3] * xc[at[3]];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::parallel::{ScopedThreads, Serial};
+
+    /// A `w × h` block of fluid with air above, in a grid with a solid ring.
+    fn pool(nx: usize, ny: usize, depth: usize) -> (PressureSystem, Vec<CellType>) {
+        let mut types = vec![CellType::Air; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = i + j * nx;
+                if i == 0 || j == 0 || i == nx - 1 || j == ny - 1 {
+                    types[c] = CellType::Solid;
+                } else if j <= depth {
+                    types[c] = CellType::Fluid;
+                }
+            }
+        }
+        let mut system = PressureSystem {
+            nx,
+            diag: vec![0.0; nx * ny],
+            rhs: vec![0.0; nx * ny],
+            ..Default::default()
+        };
+        for c in 0..nx * ny {
+            if types[c] == CellType::Fluid {
+                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
+                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+            }
+        }
+        (system, types)
+    }
+
+    #[test]
+    fn v_cycle_is_symmetric_so_cg_may_use_it() {
+        let (nx, ny) = (75, 59);
+        let (system, types) = pool(nx, ny, 40);
+        let mut mg = Multigrid::default();
+        mg.build(&system, &types, ny);
+        assert!(mg.depth() >= 3, "only {} levels", mg.depth());
+        let vec_of = |seed: usize| -> Vec<f32> {
+            (0..nx * ny)
+                .map(|c| {
+                    if types[c] == CellType::Fluid {
+                        ((c * seed) % 17) as f32 / 17.0 - 0.5
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        };
+        let (a, b) = (vec_of(7), vec_of(13));
+        let (mut ma, mut mb) = (vec![0.0; nx * ny], vec![0.0; nx * ny]);
+        mg.apply(&a, &mut ma, &Serial);
+        mg.apply(&b, &mut mb, &Serial);
+        let dot = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(x, y)| (x * y) as f64).sum::<f64>();
+        let (ab, ba) = (dot(&b, &ma), dot(&a, &mb));
+        assert!(
+            (ab - ba).abs() < 1e-4 * ab.abs().max(1.0),
+            "bᵀMa {ab} vs aᵀMb {ba}"
+        );
+        // And positive: aᵀMa > 0.
+        assert!(dot(&a, &ma) > 0.0);
+    }
+
+    #[test]
+    fn v_cycles_converge_at_the_same_rate_at_any_resolution() {
+        // As a stationary iteration x ← x + M(b − Ax), each V-cycle should cut the residual by a
+        // factor that does not grow with the grid (Gauss–Seidel alone slows down as 1/N²).
+        let mut rates = Vec::new();
+        for (nx, ny) in [(34, 26), (130, 98), (258, 194)] {
+            let (system, types) = pool(nx, ny, ny * 2 / 3);
+            let mut mg = Multigrid::default();
+            mg.build(&system, &types, ny);
+            let cells: Vec<usize> = (0..nx * ny).filter(|&c| system.diag[c] > 0.0).collect();
+            let b: Vec<f32> = (0..nx * ny)
+                .map(|c| if system.diag[c] > 0.0 { 1.0 } else { 0.0 })
+                .collect();
+            let mut x = vec![0.0; nx * ny];
+            let mut r = b.clone();
+            let mut z = vec![0.0; nx * ny];
+            let norm = |r: &[f32]| {
+                cells
+                    .iter()
+                    .map(|&c| (r[c] as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            let first = norm(&r);
+            let cycles = 8;
+            for _ in 0..cycles {
+                mg.apply(&r, &mut z, &Serial);
+                for &c in &cells {
+                    x[c] += z[c];
+                }
+                for &c in &cells {
+                    r[c] = b[c] - system.apply(&x, c);
+                }
+            }
+            let rate = (norm(&r) / first).powf(1.0 / cycles as f64);
+            rates.push(rate);
+        }
+        // As a solver on its own the cycle is slow near the free surface, where the coarse
+        // levels' air cells sit up to a cell lower than the fine ones (McAdams et al. smooth
+        // extra there); what CG needs is that the rate does not degrade with resolution.
+        for (rate, size) in rates.iter().zip(["34×26", "130×98", "258×194"]) {
+            assert!(*rate < 0.8, "{size}: {rate:.3} per V-cycle ({rates:?})");
+        }
+        assert!(
+            rates[2] < rates[0] + 0.05,
+            "rate grows with resolution: {rates:?}"
+        );
+    }
+
+    #[test]
+    fn parallel_sweeps_match_serial_bit_for_bit() {
+        let (nx, ny) = (260, 200);
+        let (system, types) = pool(nx, ny, 150);
+        let b: Vec<f32> = (0..nx * ny)
+            .map(|c| {
+                if system.diag[c] > 0.0 {
+                    (c % 7) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut out = Vec::new();
+        for threaded in [false, true] {
+            let mut mg = Multigrid::default();
+            mg.build(&system, &types, ny);
+            let mut x = vec![0.0; nx * ny];
+            if threaded {
+                mg.apply(&b, &mut x, &ScopedThreads);
+            } else {
+                mg.apply(&b, &mut x, &Serial);
+            }
+            out.push(x);
+        }
+        assert_eq!(out[0], out[1]);
+    }
+}
