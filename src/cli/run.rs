@@ -2,8 +2,8 @@
 
 use super::{PreconditionerArg, SloshArg, SolverArg, TransferArg, parse_scene};
 use crate::fluid::{
-    FluidDiagnostics, FluidGrid, FluidInput, FluidPlugin, FluidSettings, ObstacleBody,
-    SceneSettings, SloshSettings,
+    FluidDiagnostics, FluidGrid, FluidInput, FluidPlugin, FluidSettings, ObstacleBody, Particle,
+    Position, SceneSettings, SloshSettings,
 };
 use crate::sim::scene::{MAX_RESOLUTION, MIN_RESOLUTION};
 use crate::sim::sweep::SweepPath;
@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 
 /// Flags of `flipbox run`.
 #[derive(Args, Debug, Clone)]
+#[command(allow_negative_numbers = true)]
 pub struct RunArgs {
     /// Scene: tank, dam_break, still or slosh.
     #[arg(long, value_parser = parse_scene, default_value = "tank")]
@@ -27,13 +28,13 @@ pub struct RunArgs {
     #[arg(long)]
     pub res: Option<u32>,
     /// Simulated seconds to run, more than 0 (default 5).
-    #[arg(long, conflicts_with = "steps")]
+    #[arg(long, conflicts_with = "steps", allow_hyphen_values = true)]
     pub seconds: Option<f64>,
     /// Steps to run, at least 1.
     #[arg(long)]
     pub steps: Option<u64>,
     /// Time step, s, in (0, 1].
-    #[arg(long, default_value_t = 1.0 / 60.0)]
+    #[arg(long, default_value_t = 1.0 / 60.0, allow_hyphen_values = true)]
     pub dt: f64,
     /// Pressure solver.
     #[arg(long, value_enum, default_value_t = SolverArg::Pcg)]
@@ -45,10 +46,10 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = PreconditionerArg::Multigrid)]
     pub preconditioner: PreconditionerArg,
     /// PCG relative tolerance, in [1e-7, 0.5].
-    #[arg(long, default_value_t = 1e-2)]
+    #[arg(long, default_value_t = 1e-2, allow_hyphen_values = true)]
     pub tolerance: f32,
     /// PIC/FLIP blend in [0, 1] (1 = pure FLIP).
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
     pub flip_ratio: f32,
     /// Grid-to-particle transfer.
     #[arg(long, value_enum, default_value_t = TransferArg::Flip)]
@@ -57,17 +58,17 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = SloshArg::Smooth)]
     pub slosh_mode: SloshArg,
     /// Gravity tilt period, s, in [0.05, 1000].
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
     pub slosh_period: f32,
     /// Gravity tilt angle, degrees, in [0, 89].
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
     pub slosh_tilt: f32,
     /// Move the scene's first obstacle along a scripted path, through the same input the mouse
     /// drag uses.
     #[arg(long, value_enum, default_value_t = ObstaclePath::Still)]
     pub obstacle_path: ObstaclePath,
     /// Speed of the scripted obstacle, m/s, in (0, 100] (needs --obstacle-path sweep).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub obstacle_speed: Option<f32>,
     /// Write one CSV row per step here. An existing file is never replaced unless --force.
     #[arg(long, value_name = "FILE")]
@@ -75,6 +76,9 @@ pub struct RunArgs {
     /// Replace an existing --csv file (only once the run has written the new one).
     #[arg(long)]
     pub force: bool,
+    /// Fault injection for tests: write NaN into one particle's position before this step.
+    #[arg(long, hide = true, value_name = "STEP")]
+    pub inject_nan_at: Option<u64>,
 }
 
 /// How the obstacle moves in a headless run.
@@ -381,6 +385,13 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
         }
         if let Some(s) = sweep.as_mut() {
             s.steer(&mut app, args.dt as f32);
+        }
+        if args.inject_nan_at == Some(step) {
+            let world = app.world_mut();
+            let mut q = world.query_filtered::<&mut Position, With<Particle>>();
+            if let Some(mut p) = q.iter_mut(world).next() {
+                p.0.x = f32::NAN;
+            }
         }
         app.world_mut().run_schedule(FixedMain);
         let d = app.world().resource::<FluidDiagnostics>().last;

@@ -26,9 +26,9 @@ pub fn substeps(max_speed: f32, dt: f32, cell_size: f32, max_cfl: f32, max_subst
 ///
 /// A particle that closes by `D` on a disk of radius `R` between two collision passes, at a
 /// lateral offset `y` from its centre, is pushed out of the far side once
-/// `D > R² / √(R² − y²) ≥ R`: it tunnels. Four fifths of a radius keeps every particle on the
+/// `D > R² / √(R² − y²) ≥ R`: it tunnels. Three fifths of a radius keeps every particle on the
 /// side it came from, with a margin for the velocity changing within the step.
-pub const OBSTACLE_TRAVEL: f32 = 0.8;
+pub const OBSTACLE_TRAVEL: f32 = 0.6;
 
 /// Sub-steps so that nothing closes on an obstacle by more than [`OBSTACLE_TRAVEL`] of its
 /// radius in one: the obstacle itself, and every particle close enough to reach it this step,
@@ -84,22 +84,22 @@ mod tests {
             radius: 0.15,
         };
         let dt = 1.0 / 60.0;
-        // 4 m/s over 1/60 s is 0.067 m, under 0.8 of 0.15 m: one step.
+        // 4 m/s over 1/60 s is 0.067 m, under 0.6 of 0.15 m: one step.
         assert_eq!(obstacle_substeps(&[slow], &[], &[], dt, 10), 1);
-        // 20 m/s is 0.33 m a step, 2.8 times 0.12 m: three sub-steps.
+        // 20 m/s is 0.33 m a step, 3.7 times 0.09 m: four sub-steps.
         let fast = Obstacle {
             velocity: Vec2::new(0.0, -20.0),
             ..slow
         };
-        assert_eq!(obstacle_substeps(&[slow, fast], &[], &[], dt, 10), 3);
+        assert_eq!(obstacle_substeps(&[slow, fast], &[], &[], dt, 10), 4);
         assert_eq!(obstacle_substeps(&[fast], &[], &[], dt, 2), 2);
         assert_eq!(obstacle_substeps(&[], &[], &[], dt, 10), 1);
-        // A particle flying at the slow disk at 10 m/s closes at 14 m/s, 0.23 m a step: two
+        // A particle flying at the slow disk at 10 m/s closes at 14 m/s, 0.23 m a step: three
         // sub-steps; the same particle far away changes nothing.
         let near = [Vec2::new(1.2, 1.0)];
         let far = [Vec2::new(5.0, 5.0)];
         let v = [Vec2::new(-10.0, 0.0)];
-        assert_eq!(obstacle_substeps(&[slow], &near, &v, dt, 10), 2);
+        assert_eq!(obstacle_substeps(&[slow], &near, &v, dt, 10), 3);
         assert_eq!(obstacle_substeps(&[slow], &far, &v, dt, 10), 1);
     }
 

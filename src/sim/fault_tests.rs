@@ -61,32 +61,42 @@ fn obstacle_pinned_into_a_corner_full_of_water_is_counted() {
 }
 
 #[test]
-fn two_overlapping_obstacles_squeeze_particles_and_it_is_counted() {
+fn two_overlapping_obstacles_pressed_into_the_floor_are_counted() {
+    // Two disks overlapping into a figure eight, placed in the water: the lens they share is
+    // resolved by the two collision passes (the push-outs converge on the notches), so nothing
+    // leaks ...
     let mut sim = scene(SceneKind::Still, 40);
-    // Two disks overlapping into a figure eight, swept down through the water: the notches
-    // where the circles meet trap particles that each disk pushes into the other.
     sim.obstacles = vec![
-        Obstacle {
-            position: Vec2::new(0.8, 0.8),
-            velocity: Vec2::new(0.0, -3.0),
-            radius: 0.2,
-        },
-        Obstacle {
-            position: Vec2::new(1.1, 0.8),
-            velocity: Vec2::new(0.0, -3.0),
-            radius: 0.2,
-        },
+        Obstacle::at_rest(Vec2::new(0.7, 0.3), 0.2),
+        Obstacle::at_rest(Vec2::new(0.8, 0.3), 0.2),
     ];
-    let history: Vec<_> = (0..30)
+    let calm: Vec<_> = (0..5).map(|_| *sim.step(1.0 / 60.0)).collect();
+    assert_eq!(total(&calm, |d| d.leaks), 0);
+    // ... but pressed on into the floor, the pocket under the notch has no way out, and the
+    // water squeezed into it is counted.
+    let pressed: Vec<_> = (0..20)
         .map(|_| {
             for o in &mut sim.obstacles {
-                o.velocity = Vec2::new(0.0, if o.position.y > 0.3 { -3.0 } else { 0.0 });
+                o.velocity = Vec2::new(0.0, -3.0);
             }
             *sim.step(1.0 / 60.0)
         })
         .collect();
-    let leaks = total(&history, |d| d.leaks);
-    assert!(leaks > 0, "no leak counted between overlapping obstacles");
+    assert!(
+        total(&pressed, |d| d.leaks) > 0,
+        "no leak counted under the pressed obstacles"
+    );
+    let inside_second = sim
+        .positions
+        .iter()
+        .filter(|p| p.distance(sim.obstacles[1].position) < sim.obstacles[1].radius)
+        .count();
+    let last = pressed.last().unwrap();
+    assert!(
+        last.leaks >= inside_second,
+        "{inside_second} inside the second obstacle, {} counted",
+        last.leaks
+    );
 }
 
 #[test]

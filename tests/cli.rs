@@ -1,0 +1,213 @@
+//! The `flipbox` binary as a user runs it: exit statuses, messages that name the bad flag, CSV
+//! files that are never clobbered, the NaN exit status and the scripted obstacle sweep.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn flipbox(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_flipbox"))
+        .args(args)
+        .output()
+        .expect("the flipbox binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("flipbox-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn every_bad_run_flag_exits_2_and_names_the_flag() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--res", "0"], "--res"),
+        (&["--res", "5"], "--res"),
+        (&["--res", "801"], "--res"),
+        (&["--res", "-3"], "--res"),
+        (&["--res", "abc"], "--res"),
+        (&["--steps", "0"], "--steps"),
+        (&["--steps", "-1"], "--steps"),
+        (&["--seconds", "0"], "--seconds"),
+        (&["--seconds", "-2"], "--seconds"),
+        (&["--seconds", "NaN"], "--seconds"),
+        (&["--seconds", "inf"], "--seconds"),
+        (&["--dt", "0"], "--dt"),
+        (&["--dt", "-0.1"], "--dt"),
+        (&["--dt", "NaN"], "--dt"),
+        (&["--dt", "inf"], "--dt"),
+        (&["--dt", "2"], "--dt"),
+        (&["--iterations", "0"], "--iterations"),
+        (&["--solver", "sor", "--iterations", "0"], "--iterations"),
+        (&["--iterations", "20000"], "--iterations"),
+        (&["--solver", "jacobi"], "--solver"),
+        (&["--tolerance", "0"], "--tolerance"),
+        (&["--tolerance", "NaN"], "--tolerance"),
+        (&["--tolerance", "1"], "--tolerance"),
+        (&["--tolerance", "-1e-3"], "--tolerance"),
+        (&["--flip-ratio", "1.5"], "--flip-ratio"),
+        (&["--flip-ratio", "-0.1"], "--flip-ratio"),
+        (&["--flip-ratio", "NaN"], "--flip-ratio"),
+        (&["--flip-ratio", "inf"], "--flip-ratio"),
+        (&["--transfer", "sph"], "--transfer"),
+        (&["--preconditioner", "ilu"], "--preconditioner"),
+        (&["--slosh-mode", "wild"], "--slosh-mode"),
+        (&["--slosh-period", "0"], "--slosh-period"),
+        (&["--slosh-period", "NaN"], "--slosh-period"),
+        (&["--slosh-period", "5000"], "--slosh-period"),
+        (&["--slosh-tilt", "90"], "--slosh-tilt"),
+        (&["--slosh-tilt", "-1"], "--slosh-tilt"),
+        (&["--slosh-tilt", "inf"], "--slosh-tilt"),
+        (&["--scene", "ocean"], "--scene"),
+        (&["--obstacle-path", "circle"], "--obstacle-path"),
+        (
+            &["--obstacle-path", "sweep", "--obstacle-speed", "0"],
+            "--obstacle-speed",
+        ),
+        (
+            &["--obstacle-path", "sweep", "--obstacle-speed", "-5"],
+            "--obstacle-speed",
+        ),
+        (
+            &["--obstacle-path", "sweep", "--obstacle-speed", "NaN"],
+            "--obstacle-speed",
+        ),
+        (
+            &["--obstacle-path", "sweep", "--obstacle-speed", "1000"],
+            "--obstacle-speed",
+        ),
+        (&["--obstacle-speed", "5"], "--obstacle-speed"),
+        (
+            &["--scene", "still", "--obstacle-path", "sweep"],
+            "--obstacle-path",
+        ),
+        (&["--steps", "5", "--seconds", "1"], "--seconds"),
+        (&["--csv", "/nonexistent-folder/x.csv"], "--csv"),
+        (&["--csv", "/tmp"], "--csv"),
+    ];
+    for (flags, named) in cases {
+        let mut args = vec!["run", "--res", "16", "--steps", "2"];
+        // Later flags win over the defaults above only where the case repeats them.
+        if flags.contains(&"--res") || flags.contains(&"--steps") || flags.contains(&"--seconds") {
+            args = vec!["run"];
+        }
+        args.extend_from_slice(flags);
+        let out = flipbox(&args);
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {}", stderr(&out));
+        assert!(
+            stderr(&out).contains(named),
+            "{flags:?}: message does not name {named}: {}",
+            stderr(&out)
+        );
+    }
+}
+
+#[test]
+fn an_existing_csv_is_never_overwritten_without_force() {
+    let path = scratch("keep.csv");
+    std::fs::write(&path, "precious\n").unwrap();
+    let p = path.to_str().unwrap();
+    // A good run refuses to replace it ...
+    let out = flipbox(&["run", "--res", "16", "--steps", "3", "--csv", p]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--force"), "{}", stderr(&out));
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), "precious\n");
+    // ... and so does a bad one.
+    let out = flipbox(&["run", "--res", "16", "--steps", "0", "--csv", p, "--force"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), "precious\n");
+    // With --force it is replaced by a complete CSV, and no partial file is left behind.
+    let out = flipbox(&["run", "--res", "16", "--steps", "3", "--csv", p, "--force"]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(text.lines().count(), 4, "{text}");
+    assert!(text.starts_with("step,t,particles"));
+    let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn a_step_that_produces_nan_exits_3_and_says_so() {
+    let path = scratch("nan.csv");
+    let _ = std::fs::remove_file(&path);
+    let out = flipbox(&[
+        "run",
+        "--scene",
+        "still",
+        "--res",
+        "20",
+        "--steps",
+        "10",
+        "--inject-nan-at",
+        "4",
+        "--csv",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    assert!(stderr(&out).contains("NaN"), "{}", stderr(&out));
+    // The CSV still records the whole run, the bad step included.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "non_finite").unwrap();
+    let counts: Vec<usize> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(counts.len(), 10);
+    assert_eq!(counts.iter().sum::<usize>(), 1, "{counts:?}");
+    assert_eq!(counts[4], 1, "{counts:?}");
+}
+
+#[test]
+fn obstacle_swept_at_20_m_per_s_leaks_nothing_and_keeps_the_volume() {
+    // The short version of the 600 s stress run (see the README for the long one).
+    let path = scratch("sweep.csv");
+    let _ = std::fs::remove_file(&path);
+    let out = flipbox(&[
+        "run",
+        "--scene",
+        "tank",
+        "--res",
+        "50",
+        "--seconds",
+        "30",
+        "--obstacle-path",
+        "sweep",
+        "--obstacle-speed",
+        "20",
+        "--csv",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (leaks, non_finite, volume, substeps) = (
+        col("leaks"),
+        col("non_finite"),
+        col("volume_ratio"),
+        col("substeps"),
+    );
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 1800);
+    assert_eq!(rows.iter().map(|r| r[leaks]).sum::<f64>(), 0.0);
+    assert_eq!(rows.iter().map(|r| r[non_finite]).sum::<f64>(), 0.0);
+    let (lo, hi) = rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
+        (a.min(r[volume]), b.max(r[volume]))
+    });
+    assert!(lo >= 0.97 && hi <= 1.02, "volume {lo:.4}..{hi:.4}");
+    // It really was fast: the obstacle forced sub-steps.
+    assert!(rows.iter().any(|r| r[substeps] >= 3.0));
+}
