@@ -329,14 +329,14 @@ fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: Res
 }
 
 fn to_particles(
-    grid: Res<FluidGrid>,
+    mut grid: ResMut<FluidGrid>,
     mut particles: ParticleQuery,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
-        step::to_particles(&grid.0, p, v, a, &active.0, &TaskPoolExecutor)
+        step::to_particles(&mut grid.0, p, v, a, &active.0, &TaskPoolExecutor)
     });
     plan.times.to_particles += elapsed_ms(t);
 }

@@ -168,51 +168,148 @@ pub fn sort_particles(
     hash.ordered = true;
 }
 
+/// Lanes of the pair kernel: candidates are tested four at a time, branch-free.
+const LANES: usize = 4;
+
+/// Pushes `pa` and every particle of `others` closer than `min_dist` apart by half their
+/// overlap each; returns how far `pa` moves (applied by the caller).
+///
+/// Each push is computed from `pa` as it was on entry (its own moves are summed, not applied
+/// one by one), so the candidates are independent: no branch on the overlap test, whose
+/// outcome is a coin toss in packed water, and no chain of square roots and divisions through
+/// `pa`. A perf profile of the earlier pair-by-pair loop put 25 ns on each candidate, most of it
+/// mispredicted branches and that dependency chain. Four candidates go through one SSE register
+/// straight from the particle array (every x86-64 has SSE2); elsewhere the same arithmetic runs
+/// lane by lane, in the same order, with the same result.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn push_from(pa: Vec2, others: &mut [Vec2], min_dist: f32) -> Vec2 {
+    use std::arch::x86_64::*;
+    let n = others.len();
+    let ptr = others.as_mut_ptr() as *mut f32;
+    // SAFETY: SSE and SSE2 are part of the x86-64 baseline. Every load and store below stays
+    // inside `others`: full groups touch 8 floats at `ptr + 2k`, `k + 4 <= n`; the last group
+    // touches only its `n - k` particles, and missing lanes are filled from `pa` in registers.
+    unsafe {
+        let (px0, py0) = (_mm_set1_ps(pa.x), _mm_set1_ps(pa.y));
+        let pair = _mm_unpacklo_ps(px0, py0); // (x, y, x, y) of pa: a missing lane
+        let min = _mm_set1_ps(min_dist);
+        let min2 = _mm_mul_ps(min, min);
+        let (half, one, zero) = (_mm_set1_ps(0.5), _mm_set1_ps(1.0), _mm_setzero_ps());
+        let (mut ax, mut ay) = (zero, zero);
+        let mut k = 0;
+        while k < n {
+            let left = n - k;
+            let at = ptr.add(2 * k);
+            let lo = if left >= 2 {
+                _mm_loadu_ps(at)
+            } else {
+                let one_pair = _mm_castsi128_ps(_mm_loadl_epi64(at as *const __m128i));
+                _mm_movelh_ps(one_pair, pair)
+            };
+            let hi = if left >= 4 {
+                _mm_loadu_ps(at.add(4))
+            } else if left == 3 {
+                let one_pair = _mm_castsi128_ps(_mm_loadl_epi64(at.add(4) as *const __m128i));
+                _mm_movelh_ps(one_pair, pair)
+            } else {
+                pair
+            };
+            let xs = _mm_shuffle_ps::<0b10_00_10_00>(lo, hi);
+            let ys = _mm_shuffle_ps::<0b11_01_11_01>(lo, hi);
+            let dx = _mm_sub_ps(xs, px0);
+            let dy = _mm_sub_ps(ys, py0);
+            let d2 = _mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy));
+            let q = _mm_mul_ps(half, _mm_sub_ps(_mm_div_ps(min, _mm_sqrt_ps(d2)), one));
+            let hit = _mm_and_ps(_mm_cmplt_ps(d2, min2), _mm_cmpgt_ps(d2, zero));
+            let s = _mm_and_ps(hit, q);
+            let (mx, my) = (_mm_mul_ps(dx, s), _mm_mul_ps(dy, s));
+            ax = _mm_sub_ps(ax, mx);
+            ay = _mm_sub_ps(ay, my);
+            let (nx, ny) = (_mm_add_ps(xs, mx), _mm_add_ps(ys, my));
+            let (nlo, nhi) = (_mm_unpacklo_ps(nx, ny), _mm_unpackhi_ps(nx, ny));
+            if left >= 2 {
+                _mm_storeu_ps(at, nlo);
+            } else {
+                _mm_storel_epi64(at as *mut __m128i, _mm_castps_si128(nlo));
+            }
+            if left >= 4 {
+                _mm_storeu_ps(at.add(4), nhi);
+            } else if left == 3 {
+                _mm_storel_epi64(at.add(4) as *mut __m128i, _mm_castps_si128(nhi));
+            }
+            k += LANES;
+        }
+        let (mut x, mut y) = ([0.0f32; LANES], [0.0f32; LANES]);
+        _mm_storeu_ps(x.as_mut_ptr(), ax);
+        _mm_storeu_ps(y.as_mut_ptr(), ay);
+        Vec2::new((x[0] + x[1]) + (x[2] + x[3]), (y[0] + y[1]) + (y[2] + y[3]))
+    }
+}
+
+/// The portable twin of the SSE kernel above: the same operations in the same order.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn push_from(pa: Vec2, others: &mut [Vec2], min_dist: f32) -> Vec2 {
+    let min2 = min_dist * min_dist;
+    let (mut ax, mut ay) = ([0.0f32; LANES], [0.0f32; LANES]);
+    for (k, pb) in others.iter_mut().enumerate() {
+        let lane = k % LANES;
+        let (dx, dy) = (pb.x - pa.x, pb.y - pa.y);
+        let d2 = dx * dx + dy * dy;
+        let q = 0.5 * (min_dist / d2.sqrt() - 1.0);
+        let s = if d2 < min2 && d2 > 0.0 { q } else { 0.0 };
+        let (mx, my) = (dx * s, dy * s);
+        ax[lane] -= mx;
+        ay[lane] -= my;
+        *pb = Vec2::new(pb.x + mx, pb.y + my);
+    }
+    Vec2::new(
+        (ax[0] + ax[1]) + (ax[2] + ax[3]),
+        (ay[0] + ay[1]) + (ay[2] + ay[3]),
+    )
+}
+
 /// Pushes apart the pairs among `positions[..]` (a contiguous run of hash-ordered particles
 /// starting at global index `base`) whose first particle lies in `own`.
 ///
 /// In hash order the 3×3 neighbourhood of a cell is three contiguous index ranges, one per hash
 /// row. Each pair is handled once, by its lower index: the row below holds only lower indices and
 /// is skipped, the particle's own row is scanned from the next index, the row above in full.
+/// Particles are visited in order and each sees the moves of those before it (Gauss–Seidel over
+/// particles, as Müller's #18 does).
 fn separate_range(
     hash: &ParticleHash,
     positions: &mut [Vec2],
     base: usize,
-    own: std::ops::Range<usize>,
+    rows: std::ops::Range<usize>,
     min_dist: f32,
 ) {
-    let min_dist2 = min_dist * min_dist;
     let nx = hash.nx;
-    for a in own {
-        let cell = hash.cell_of[a] as usize;
-        let (ci, cj) = (cell % nx, cell / nx);
-        let (i0, i1) = (ci.saturating_sub(1), (ci + 2).min(nx));
-        let same_row_end = hash.cell_start[cj * nx + i1] as usize;
-        let above = if cj + 1 < hash.ny {
-            let row = (cj + 1) * nx;
-            hash.cell_start[row + i0] as usize..hash.cell_start[row + i1] as usize
-        } else {
-            0..0
-        };
-        let la = a - base;
-        let mut pa = positions[la];
-        for range in [a + 1..same_row_end, above] {
-            if range.is_empty() {
+    // Cell by cell: the neighbour ranges are the same for every particle of a cell.
+    for cj in rows {
+        let row = cj * nx;
+        let above = (cj + 1 < hash.ny).then(|| (cj + 1) * nx);
+        for ci in 0..nx {
+            let (first, end) = (
+                hash.cell_start[row + ci] as usize,
+                hash.cell_start[row + ci + 1] as usize,
+            );
+            if first == end {
                 continue;
             }
-            for pb in &mut positions[range.start - base..range.end - base] {
-                let d = *pb - pa;
-                let d2 = d.length_squared();
-                if d2 >= min_dist2 || d2 == 0.0 {
-                    continue;
-                }
-                let dist = d2.sqrt();
-                let push = d * (0.5 * (min_dist - dist) / dist);
-                pa -= push;
-                *pb += push;
+            let (i0, i1) = (ci.saturating_sub(1), (ci + 2).min(nx));
+            let same_row_end = hash.cell_start[row + i1] as usize - base;
+            let up = above.map_or(0..0, |r| {
+                hash.cell_start[r + i0] as usize - base..hash.cell_start[r + i1] as usize - base
+            });
+            for la in first - base..end - base {
+                let pa = positions[la];
+                let mut moved = push_from(pa, &mut positions[la + 1..same_row_end], min_dist);
+                moved += push_from(pa, &mut positions[up.clone()], min_dist);
+                positions[la] = pa + moved;
             }
         }
-        positions[la] = pa;
     }
 }
 
@@ -269,7 +366,7 @@ pub fn separate_particles(
                 // The band's own particles, and one row either side that it may push.
                 let lo = hash.row_start(r0.saturating_sub(1));
                 let hi = hash.row_start((r1 + 1).min(hash.ny));
-                let own = hash.row_start(r0)..hash.row_start(r1);
+                let own = r0..r1;
                 let (_, tail) = std::mem::take(&mut rest).split_at_mut(lo - consumed);
                 let (mine, tail) = tail.split_at_mut(hi - lo);
                 rest = tail;

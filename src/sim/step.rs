@@ -325,7 +325,7 @@ pub fn project(
 
 /// Stage 7: grid velocities back onto the particles.
 pub fn to_particles(
-    state: &FluidState,
+    state: &mut FluidState,
     positions: &[Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
@@ -335,6 +335,7 @@ pub fn to_particles(
     if params.fluid_solve {
         transfer::grid_to_particles(
             &state.grid,
+            &mut state.splat,
             positions,
             velocities,
             affine,

@@ -23,10 +23,12 @@ const V_OFFSET: Vec2 = Vec2::new(0.5, 0.0);
 #[derive(Clone, Debug, Default)]
 struct ChunkSplat {
     row0: usize,
-    u: Vec<f32>,
-    v: Vec<f32>,
-    u_weight: Vec<f32>,
-    v_weight: Vec<f32>,
+    /// `(Σ w·u, Σ w)` per `u` face.
+    u: Vec<[f32; 2]>,
+    /// `(Σ w·v, Σ w)` per `v` face.
+    v: Vec<[f32; 2]>,
+    /// `Σ w` per cell centre: the density.
+    density: Vec<f32>,
 }
 
 /// Per-chunk accumulators for the particle-to-grid splats, reused between steps.
@@ -37,6 +39,13 @@ struct ChunkSplat {
 #[derive(Clone, Debug, Default)]
 pub struct SplatBuffers {
     chunks: Vec<ChunkSplat>,
+    /// Whether the last velocity splat also left the density of these particles in the chunks
+    /// (the density stage then only merges it).
+    density_ready: bool,
+    /// Per-face `(known, u, Δu)` for the gather, rebuilt after each projection.
+    u_faces: Vec<[f32; 3]>,
+    /// Per-face `(known, v, Δv)`.
+    v_faces: Vec<[f32; 3]>,
 }
 
 /// Rows `[lo, hi]` that bilinear stencils of particles with heights in `[min_y, max_y]` touch.
@@ -78,12 +87,17 @@ pub fn particles_to_grid(
             .map(|(k, acc)| {
                 let range = bounds[k]..bounds[k + 1];
                 let (pos, vel) = (&positions[range.clone()], &velocities[range.clone()]);
-                let aff = if apic { &affine[range] } else { &[][..] };
-                Box::new(move || splat_velocities(grid, acc, pos, vel, aff)) as Job
+                if apic {
+                    let aff = &affine[range];
+                    Box::new(move || splat_velocities::<true>(grid, acc, pos, vel, aff)) as Job
+                } else {
+                    Box::new(move || splat_velocities::<false>(grid, acc, pos, vel, &[])) as Job
+                }
             })
             .collect();
         exec.run(jobs);
     }
+    buffers.density_ready = true;
     grid.u.fill(0.0);
     grid.v.fill(0.0);
     grid.u_weight.fill(0.0);
@@ -91,16 +105,13 @@ pub fn particles_to_grid(
     for acc in &buffers.chunks {
         let at = acc.row0 * grid.nx;
         let n = acc.u.len();
-        for (dst, src) in [
-            (&mut grid.u[at..at + n], &acc.u),
-            (&mut grid.v[at..at + n], &acc.v),
-            (&mut grid.u_weight[at..at + n], &acc.u_weight),
-            (&mut grid.v_weight[at..at + n], &acc.v_weight),
-        ] {
-            for (d, s) in dst.iter_mut().zip(src) {
-                *d += s;
-            }
+        for (k, (su, sv)) in acc.u.iter().zip(&acc.v).enumerate() {
+            grid.u[at + k] += su[0];
+            grid.u_weight[at + k] += su[1];
+            grid.v[at + k] += sv[0];
+            grid.v_weight[at + k] += sv[1];
         }
+        debug_assert!(at + n <= grid.len());
     }
     for (u, &w) in grid.u.iter_mut().zip(&grid.u_weight) {
         if w > 0.0 {
@@ -120,8 +131,28 @@ pub fn particles_to_grid(
     classify_cells(grid, positions);
 }
 
-/// One chunk's splat into its band accumulator.
-fn splat_velocities(
+/// Bilinear weights of `f` (grid coordinates, already shifted to the lattice) on its four
+/// nodes, with the index of the lower-left node: `(c, [w00, w10, w01, w11])`.
+#[inline(always)]
+fn bilinear(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4]) {
+    let max_x = (grid.nx - 2) as f32;
+    let max_y = (grid.ny - 2) as f32;
+    // Truncation is `floor` for the non-negative coordinates inside the grid, and unlike
+    // `f32::floor` it needs no libm call on baseline x86-64.
+    let bx = (fx.max(0.0) as i32 as f32).min(max_x);
+    let by = (fy.max(0.0) as i32 as f32).min(max_y);
+    let tx = (fx - bx).clamp(0.0, 1.0);
+    let ty = (fy - by).clamp(0.0, 1.0);
+    let (sx, sy) = (1.0 - tx, 1.0 - ty);
+    (
+        bx as usize + by as usize * grid.nx,
+        [sx * sy, tx * sy, sx * ty, tx * ty],
+    )
+}
+
+/// One chunk's splat into its band accumulator: velocities on the faces and, in the same pass,
+/// particle counts on the cell centres (the density), so the particles are read once.
+fn splat_velocities<const APIC: bool>(
     grid: &MacGrid,
     acc: &mut ChunkSplat,
     positions: &[Vec2],
@@ -131,33 +162,46 @@ fn splat_velocities(
     let nx = grid.nx;
     let h = grid.cell_size;
     let (lo, hi) = touched_rows(grid, positions);
-    let len = (hi + 1 - lo) * nx;
+    let len = if positions.is_empty() {
+        0
+    } else {
+        (hi + 1 - lo) * nx
+    };
     acc.row0 = lo;
-    for a in [&mut acc.u, &mut acc.v, &mut acc.u_weight, &mut acc.v_weight] {
+    for a in [&mut acc.u, &mut acc.v] {
         a.clear();
-        a.resize(if positions.is_empty() { 0 } else { len }, 0.0);
+        a.resize(len, [0.0; 2]);
     }
+    acc.density.clear();
+    acc.density.resize(len, 0.0);
     let at = lo * nx;
+    let corners = [0, 1, nx, nx + 1];
     for (k, (&p, &vel)) in positions.iter().zip(velocities).enumerate() {
-        let (idx, w) = grid.stencil(p, U_OFFSET);
-        for (&c, w) in idx.iter().zip(w) {
-            let mut value = vel.x;
-            if let Some(a) = affine.get(k) {
+        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+        let (cu, wu) = bilinear(grid, gx, gy - 0.5);
+        let (cv, wv) = bilinear(grid, gx - 0.5, gy);
+        let (cd, wd) = bilinear(grid, gx - 0.5, gy - 0.5);
+        let (u, v, d) = (
+            &mut acc.u[cu - at..cu - at + nx + 2],
+            &mut acc.v[cv - at..cv - at + nx + 2],
+            &mut acc.density[cd - at..cd - at + nx + 2],
+        );
+        for (n, &o) in corners.iter().enumerate() {
+            let (mut du, mut dv) = (vel.x, vel.y);
+            if APIC {
+                let a = affine[k];
+                let c = cu + o;
                 let node = Vec2::new((c % nx) as f32, (c / nx) as f32 + 0.5) * h;
-                value += a.x_axis.dot(node - p);
-            }
-            acc.u[c - at] += w * value;
-            acc.u_weight[c - at] += w;
-        }
-        let (idx, w) = grid.stencil(p, V_OFFSET);
-        for (&c, w) in idx.iter().zip(w) {
-            let mut value = vel.y;
-            if let Some(a) = affine.get(k) {
+                du += a.x_axis.dot(node - p);
+                let c = cv + o;
                 let node = Vec2::new((c % nx) as f32 + 0.5, (c / nx) as f32) * h;
-                value += a.y_axis.dot(node - p);
+                dv += a.y_axis.dot(node - p);
             }
-            acc.v[c - at] += w * value;
-            acc.v_weight[c - at] += w;
+            u[o][0] += wu[n] * du;
+            u[o][1] += wu[n];
+            v[o][0] += wv[n] * dv;
+            v[o][1] += wv[n];
+            d[o] += wd[n];
         }
     }
 }
@@ -173,39 +217,42 @@ pub fn splat_density(
 ) {
     let bounds = chunk_bounds(positions.len());
     buffers.chunks.resize_with(CHUNKS, ChunkSplat::default);
-    let jobs: Vec<Job> = buffers
-        .chunks
-        .iter_mut()
-        .enumerate()
-        .map(|(k, acc)| {
-            let pos = &positions[bounds[k]..bounds[k + 1]];
-            Box::new(move || {
-                let (lo, hi) = touched_rows(grid, pos);
-                acc.row0 = lo;
-                acc.u.clear();
-                acc.u.resize(
-                    if pos.is_empty() {
-                        0
-                    } else {
-                        (hi + 1 - lo) * grid.nx
-                    },
-                    0.0,
-                );
-                let at = lo * grid.nx;
-                for &p in pos {
-                    let (idx, w) = grid.stencil(p, Vec2::splat(0.5));
-                    for (&c, w) in idx.iter().zip(w) {
-                        acc.u[c - at] += w;
+    if !std::mem::take(&mut buffers.density_ready) {
+        let jobs: Vec<Job> = buffers
+            .chunks
+            .iter_mut()
+            .enumerate()
+            .map(|(k, acc)| {
+                let pos = &positions[bounds[k]..bounds[k + 1]];
+                Box::new(move || {
+                    let (lo, hi) = touched_rows(grid, pos);
+                    acc.row0 = lo;
+                    acc.density.clear();
+                    acc.density.resize(
+                        if pos.is_empty() {
+                            0
+                        } else {
+                            (hi + 1 - lo) * grid.nx
+                        },
+                        0.0,
+                    );
+                    let at = lo * grid.nx;
+                    for &p in pos {
+                        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+                        let (c, w) = bilinear(grid, gx - 0.5, gy - 0.5);
+                        for (o, w) in [0, 1, grid.nx, grid.nx + 1].into_iter().zip(w) {
+                            acc.density[c + o - at] += w;
+                        }
                     }
-                }
-            }) as Job
-        })
-        .collect();
-    exec.run(jobs);
+                }) as Job
+            })
+            .collect();
+        exec.run(jobs);
+    }
     out.fill(0.0);
     for acc in &buffers.chunks {
         let at = acc.row0 * grid.nx;
-        for (d, s) in out[at..at + acc.u.len()].iter_mut().zip(&acc.u) {
+        for (d, s) in out[at..at + acc.density.len()].iter_mut().zip(&acc.density) {
             *d += s;
         }
     }
@@ -279,8 +326,13 @@ fn gather<const GRADIENT: bool>(
 /// With [`Transfer::Flip`], `v ← (1 − α)·v_PIC + α·(v + Δv_grid)` for `α = flip_ratio`. With
 /// [`Transfer::Apic`], `v ← v_PIC` and `affine ← ∇v_grid`. Each particle is independent, so the
 /// chunks run in parallel.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the grid, its gather scratch, three particle slices and the transfer's settings"
+)]
 pub fn grid_to_particles(
     grid: &MacGrid,
+    buffers: &mut SplatBuffers,
     positions: &[Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
@@ -291,55 +343,104 @@ pub fn grid_to_particles(
     let n = positions.len();
     let apic = transfer == Transfer::Apic && affine.len() == n;
     let bounds = chunk_bounds(n);
-    let mut affine_chunks: Vec<&mut [Mat2]> = if apic {
-        split_at_bounds(affine, &bounds)
-    } else {
-        (0..CHUNKS).map(|_| <&mut [Mat2]>::default()).collect()
-    };
+    if !apic {
+        pack_faces(grid, buffers);
+        let faces = (&buffers.u_faces[..], &buffers.v_faces[..]);
+        let jobs: Vec<Job> = split_at_bounds(velocities, &bounds)
+            .into_iter()
+            .enumerate()
+            .map(|(k, vel)| {
+                let pos = &positions[bounds[k]..bounds[k + 1]];
+                Box::new(move || gather_flip(grid, faces, pos, vel, flip_ratio)) as Job
+            })
+            .collect();
+        exec.run(jobs);
+        return;
+    }
     let jobs: Vec<Job> = split_at_bounds(velocities, &bounds)
         .into_iter()
-        .zip(affine_chunks.drain(..))
+        .zip(split_at_bounds(affine, &bounds))
         .enumerate()
         .map(|(k, (vel, aff))| {
             let pos = &positions[bounds[k]..bounds[k + 1]];
-            Box::new(move || gather_chunk(grid, pos, vel, aff, apic, flip_ratio)) as Job
+            Box::new(move || gather_apic(grid, pos, vel, aff)) as Job
         })
         .collect();
     exec.run(jobs);
 }
 
-fn gather_chunk(
+/// Packs each face as `(known, known·u, known·(u − u_prev))`, `known` being 1 for a face next
+/// to fluid or solid: the gather then reads one 12-byte record a face, with no branches on the
+/// cell types.
+fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers) {
+    let nx = grid.nx;
+    let n = grid.len();
+    let t = &grid.cell_type;
+    for (faces, field, prev, step) in [
+        (&mut buffers.u_faces, &grid.u, &grid.u_prev, 1),
+        (&mut buffers.v_faces, &grid.v, &grid.v_prev, nx),
+    ] {
+        faces.clear();
+        faces.extend((0..n).map(|c| {
+            let known = t[c] != CellType::Air || (c >= step && t[c - step] != CellType::Air);
+            if known {
+                [1.0, field[c], field[c] - prev[c]]
+            } else {
+                [0.0; 3]
+            }
+        }));
+    }
+}
+
+/// `(Σ w·known·x, Σ w·known·Δx) / Σ w·known` over a face record stencil, if any face is known.
+#[inline(always)]
+fn gather_faces(faces: &[[f32; 3]], c: usize, nx: usize, w: [f32; 4]) -> Option<(f32, f32)> {
+    let f = [faces[c], faces[c + 1], faces[c + nx], faces[c + nx + 1]];
+    let (mut ws, mut value, mut delta) = (0.0f32, 0.0f32, 0.0f32);
+    for k in 0..4 {
+        ws += w[k] * f[k][0];
+        value += w[k] * f[k][1];
+        delta += w[k] * f[k][2];
+    }
+    (ws > 0.0).then(|| (value / ws, delta / ws))
+}
+
+/// The PIC/FLIP gather of one chunk from the packed faces.
+fn gather_flip(
     grid: &MacGrid,
+    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
-    affine: &mut [Mat2],
-    apic: bool,
     flip_ratio: f32,
 ) {
     let nx = grid.nx;
-    for (k, (&p, vel)) in positions.iter().zip(velocities.iter_mut()).enumerate() {
-        if apic {
-            let gu = gather::<true>(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
-            let gv = gather::<true>(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
-            let mut c = Mat2::ZERO;
-            if let Some((value, _, gradient)) = gu {
-                vel.x = value;
-                c.x_axis = gradient;
-            }
-            if let Some((value, _, gradient)) = gv {
-                vel.y = value;
-                c.y_axis = gradient;
-            }
-            affine[k] = c;
-        } else {
-            let gu = gather::<false>(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
-            let gv = gather::<false>(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
-            if let Some((pic, delta, _)) = gu {
-                vel.x = (1.0 - flip_ratio) * pic + flip_ratio * (vel.x + delta);
-            }
-            if let Some((pic, delta, _)) = gv {
-                vel.y = (1.0 - flip_ratio) * pic + flip_ratio * (vel.y + delta);
-            }
+    for (&p, vel) in positions.iter().zip(velocities.iter_mut()) {
+        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+        let (cu, wu) = bilinear(grid, gx, gy - 0.5);
+        let (cv, wv) = bilinear(grid, gx - 0.5, gy);
+        if let Some((pic, delta)) = gather_faces(u_faces, cu, nx, wu) {
+            vel.x = (1.0 - flip_ratio) * pic + flip_ratio * (vel.x + delta);
+        }
+        if let Some((pic, delta)) = gather_faces(v_faces, cv, nx, wv) {
+            vel.y = (1.0 - flip_ratio) * pic + flip_ratio * (vel.y + delta);
+        }
+    }
+}
+
+/// The APIC gather of one chunk: the PIC velocity and the interpolant's gradient.
+fn gather_apic(grid: &MacGrid, positions: &[Vec2], velocities: &mut [Vec2], affine: &mut [Mat2]) {
+    let nx = grid.nx;
+    for ((&p, vel), c) in positions.iter().zip(velocities).zip(affine) {
+        let gu = gather::<true>(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
+        let gv = gather::<true>(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
+        *c = Mat2::ZERO;
+        if let Some((value, _, gradient)) = gu {
+            vel.x = value;
+            c.x_axis = gradient;
+        }
+        if let Some((value, _, gradient)) = gv {
+            vel.y = value;
+            c.y_axis = gradient;
         }
     }
 }
@@ -398,6 +499,7 @@ mod tests {
                 assert!((grid.v[c] - flow.y).abs() < 1e-5);
                 grid_to_particles(
                     &grid,
+                    &mut SplatBuffers::default(),
                     &positions,
                     &mut velocities,
                     &mut affine,
@@ -449,6 +551,7 @@ mod tests {
                 splat(&mut grid, &positions, &velocities, &affine, transfer);
                 grid_to_particles(
                     &grid,
+                    &mut SplatBuffers::default(),
                     &positions,
                     &mut velocities,
                     &mut affine,

@@ -329,7 +329,7 @@ fn side(i: usize) -> (usize, usize) {
 /// so its weight goes to the parent instead: the correction is extended flat into the wall
 /// rather than pulled to zero there, which would act like a free surface. Air neighbours keep
 /// their weight (pressure zero).
-#[inline]
+#[inline(always)]
 fn stencil(fine_nx: usize, coarse: &Level, c: usize) -> [usize; 4] {
     let cnx = coarse.nx;
     let (i, j) = (c % fine_nx, c / fine_nx);
