@@ -259,9 +259,16 @@ fn integrate(
     plan.times.integrate += elapsed_ms(t);
 }
 
-fn sort(mut grid: ResMut<FluidGrid>, mut particles: ParticleQuery, mut plan: ResMut<SubstepPlan>) {
+fn sort(
+    mut grid: ResMut<FluidGrid>,
+    mut particles: ParticleQuery,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+) {
     let t = Instant::now();
-    particle_slices(&mut particles, |p, v, a| step::sort(&mut grid.0, p, v, a));
+    particle_slices(&mut particles, |p, v, a| {
+        step::sort(&mut grid.0, p, v, a, &active.0)
+    });
     plan.times.sort += elapsed_ms(t);
 }
 

@@ -136,6 +136,15 @@ pub struct SubstepMotion<'a> {
 /// entered.
 #[inline]
 fn crossed_disk(a: Vec2, b: Vec2, r: f32, margin: f32) -> bool {
+    // Both ends beyond the same side of the disk's bounding box: no crossing (most particles,
+    // cheaply).
+    if (a.x > r && b.x > r)
+        || (a.x < -r && b.x < -r)
+        || (a.y > r && b.y > r)
+        || (a.y < -r && b.y < -r)
+    {
+        return false;
+    }
     let r2 = r * r;
     let core = (r - margin).max(0.0);
     if a.length_squared() < r2 {

@@ -141,7 +141,7 @@ impl Simulation {
         step::integrate(state, pos, vel, &mut self.obstacles, params, dt, &Serial);
         times.integrate += elapsed_ms(t);
         let t = Instant::now();
-        step::sort(state, pos, vel, aff);
+        step::sort(state, pos, vel, aff, params);
         times.sort += elapsed_ms(t);
         let t = Instant::now();
         step::separate(state, pos, params, &Serial);

@@ -40,6 +40,8 @@ pub struct FluidState {
     pub last_projection: ProjectionStats,
     /// Positions at the start of the sub-step, kept only while the grid solve is off.
     pub start_positions: Vec<Vec2>,
+    /// Whether the APIC matrices were sorted along with the particles last sub-step.
+    pub affine_in_order: bool,
 }
 
 impl FluidState {
@@ -58,6 +60,7 @@ impl FluidState {
             tank,
             last_projection: ProjectionStats::default(),
             start_positions: Vec::new(),
+            affine_in_order: true,
         }
     }
 
@@ -131,12 +134,23 @@ pub fn integrate(
 ///
 /// Particles are interchangeable, so permuting their data among the entities changes nothing
 /// physical; it keeps neighbours together in memory for every later stage.
+///
+/// The APIC matrices travel along only while APIC is on (16 bytes a particle that PIC/FLIP never
+/// reads); when APIC comes back on they are out of order, so they start again from zero (one
+/// step of PIC for the rotation they carried).
 pub fn sort(
     state: &mut FluidState,
     positions: &mut [Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
+    params: &FluidParams,
 ) {
+    let apic = params.transfer == super::Transfer::Apic;
+    if apic && !state.affine_in_order {
+        affine.fill(Mat2::ZERO);
+    }
+    state.affine_in_order = apic;
+    let affine = if apic { affine } else { &mut [] };
     separation::sort_particles(
         &mut state.hash,
         positions,

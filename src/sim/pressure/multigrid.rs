@@ -59,6 +59,9 @@ struct Level {
     r: Vec<f32>,
     /// Per-piece results of a parallel half-sweep, reused.
     pieces: Vec<Vec<f32>>,
+    /// For each of `cells`, the four cells of the next coarser level it interpolates from
+    /// ([`stencil`]), found once per build instead of once per transfer.
+    links: Vec<[u32; 4]>,
 }
 
 impl Level {
@@ -159,6 +162,7 @@ impl Multigrid {
             }
             let (done, rest) = self.levels.split_at_mut(used);
             let (fine, coarse) = (&done[used - 1], &mut rest[0]);
+            let fine: &Level = fine;
             coarse.resize(cnx, cny);
             // Children vote: any air makes the parent air, else any fluid makes it fluid.
             for k in coarse.kind.iter_mut() {
@@ -186,6 +190,17 @@ impl Multigrid {
                 }
             }
             coarse.build_stencil();
+            let fine = &mut done[used - 1];
+            fine.links.clear();
+            // Row order, as `cells` was built.
+            for j in 1..fny - 1 {
+                for i in 1..fnx - 1 {
+                    if fine.kind[i + j * fnx] == FLUID {
+                        fine.links.push(stencil(i, j, coarse).map(|k| k as u32));
+                    }
+                }
+            }
+            debug_assert_eq!(fine.links.len(), fine.cells.len());
             used += 1;
         }
         self.used = used;
@@ -323,16 +338,15 @@ fn side(i: usize) -> (usize, usize) {
     }
 }
 
-/// The four coarse cells fine cell `c` interpolates from, with weights 9/16, 3/16, 3/16, 1/16.
+/// The four coarse cells fine cell `(i, j)` interpolates from, with weights 9/16, 3/16, 3/16, 1/16.
 ///
 /// A solid coarse neighbour has no value (a wall is a zero-flux, not a zero-pressure, boundary),
 /// so its weight goes to the parent instead: the correction is extended flat into the wall
 /// rather than pulled to zero there, which would act like a free surface. Air neighbours keep
 /// their weight (pressure zero).
 #[inline(always)]
-fn stencil(fine_nx: usize, coarse: &Level, c: usize) -> [usize; 4] {
+fn stencil(i: usize, j: usize, coarse: &Level) -> [usize; 4] {
     let cnx = coarse.nx;
-    let (i, j) = (c % fine_nx, c / fine_nx);
     let ((pi, si), (pj, sj)) = (side(i), side(j));
     let solid = |ci: usize, cj: usize| coarse.kind[ci + cj * cnx] == SOLID;
     let sx = if solid(si, pj) { pi } else { si };
@@ -346,12 +360,10 @@ const WEIGHTS: [f32; 4] = [0.5625, 0.1875, 0.1875, 0.0625];
 /// `b_coarse ← Pᵀ·r_fine` over the coarse fluid cells.
 fn restrict(fine: &Level, coarse: &mut Level) {
     coarse.b.fill(0.0);
-    for &c in &fine.cells {
-        let c = c as usize;
-        let v = fine.r[c];
-        let at = stencil(fine.nx, coarse, c);
-        for (k, w) in at.into_iter().zip(WEIGHTS) {
-            coarse.b[k] += w * v;
+    for (&c, at) in fine.cells.iter().zip(&fine.links) {
+        let v = fine.r[c as usize];
+        for (&k, w) in at.iter().zip(WEIGHTS) {
+            coarse.b[k as usize] += w * v;
         }
     }
     for (b, &k) in coarse.b.iter_mut().zip(&coarse.kind) {
@@ -364,11 +376,9 @@ fn restrict(fine: &Level, coarse: &mut Level) {
 /// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid).
 fn prolong(coarse: &Level, fine: &mut Level, _exec: &impl Executor) {
     let xc = &coarse.x;
-    let nx = fine.nx;
-    for &c in &fine.cells {
-        let c = c as usize;
-        let at = stencil(nx, coarse, c);
-        fine.x[c] += WEIGHTS[0] * xc[at[0]]
+    for (&c, at) in fine.cells.iter().zip(&fine.links) {
+        let at = at.map(|k| k as usize);
+        fine.x[c as usize] += WEIGHTS[0] * xc[at[0]]
             + WEIGHTS[1] * xc[at[1]]
             + WEIGHTS[2] * xc[at[2]]
             + WEIGHTS[3] * xc[at[3]];
@@ -376,12 +386,11 @@ fn prolong(coarse: &Level, fine: &mut Level, _exec: &impl Executor) {
 }
 
 #[cfg(test)]
-mod tests {
+mod tests_support {
     use super::*;
-    use crate::sim::parallel::{ScopedThreads, Serial};
 
     /// A `w × h` block of fluid with air above, in a grid with a solid ring.
-    fn pool(nx: usize, ny: usize, depth: usize) -> (PressureSystem, Vec<CellType>) {
+    pub(super) fn pool(nx: usize, ny: usize, depth: usize) -> (PressureSystem, Vec<CellType>) {
         let mut types = vec![CellType::Air; nx * ny];
         for j in 0..ny {
             for i in 0..nx {
@@ -407,6 +416,13 @@ mod tests {
         }
         (system, types)
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tests_support::pool;
+    use super::*;
+    use crate::sim::parallel::{ScopedThreads, Serial};
 
     #[test]
     fn v_cycle_is_symmetric_so_cg_may_use_it() {
