@@ -7,9 +7,13 @@
 //! 3. **collide**: walls and obstacles; obstacles are solid cells with moving faces;
 //! 4. **particles → grid**: splat velocities onto the staggered MAC grid (Zhu & Bridson 2005);
 //! 5. **density**: particles per cell, for drift compensation;
-//! 6. **project**: pressure solve (SOR, or MIC(0)-PCG from Bridson's *Fluid Simulation for
-//!    Computer Graphics*) makes the grid velocity divergence-free;
+//! 6. **project**: pressure solve (SOR, or CG preconditioned with a multigrid V-cycle after
+//!    McAdams, Sifakis & Teran 2010, or with Bridson's MIC(0)) makes the grid velocity
+//!    divergence-free;
 //! 7. **grid → particles**: PIC/FLIP blend, or APIC (Jiang et al. 2015).
+//!
+//! Every sub-step ends by removing particles that went NaN or infinite (counted and reported,
+//! never parked), and the collision stage counts leaks and tunnelling *before* it repairs them.
 //!
 //! ## Modules
 //! - [`sim`]: the Bevy-free numerical core (glam and rand only), on plain slices.

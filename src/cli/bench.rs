@@ -595,7 +595,8 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         + rate_res.len() * fills.len()
         + 4 * fills.len()
         + stage_res.len()
-        + stability_cases.len();
+        + stability_cases.len()
+        + 1;
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}")
@@ -762,6 +763,12 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
     }
     let matrix = stability::table(&rows);
     std::fs::write(args.out.join("stability.md"), &matrix).map_err(|e| e.to_string())?;
+
+    // The README's accuracy figures, at their fixed settings.
+    bar.set_message("published figures");
+    let figures = super::figures::csv(&super::figures::measure(""));
+    std::fs::write(args.out.join("figures.csv"), &figures).map_err(|e| e.to_string())?;
+    bar.inc(1);
     bar.finish_and_clear();
 
     let mut summary = String::new();
@@ -773,5 +780,6 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         summary,
         "stability matrix (tank res 50, dragged obstacle):\n{matrix}"
     );
+    let _ = writeln!(summary, "published figures:\n{figures}");
     Ok(summary)
 }

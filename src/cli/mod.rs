@@ -1,6 +1,7 @@
 //! The command line: no subcommand opens the sandbox; `run` simulates headless.
 
 pub mod bench;
+pub mod figures;
 pub mod run;
 
 use crate::render::{ColorMode, Overlay};

@@ -279,3 +279,69 @@ impl FluidMessages {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nan_and_out_of_range_settings_fall_back_with_a_note_each() {
+        let bad = FluidSettings {
+            flip_ratio: f32::NAN,
+            tolerance: f32::INFINITY,
+            over_relaxation: -3.0,
+            gravity: f32::NAN,
+            max_cfl: 0.0,
+            sor_iterations: 0,
+            max_substeps: 0,
+            separation_iterations: 1000,
+            max_particles: 10,
+            ..FluidSettings::default()
+        };
+        let (params, notes) = bad.to_params();
+        assert_eq!(params.validate(), Ok(()));
+        let d = FluidParams::default();
+        assert_eq!(
+            params.flip_ratio, d.flip_ratio,
+            "NaN falls back to the default"
+        );
+        assert_eq!(params.gravity, d.gravity);
+        assert_eq!(
+            params.tolerance, 0.5,
+            "infinity is clamped to the top of the range"
+        );
+        assert_eq!(params.over_relaxation, 0.1);
+        assert_eq!(params.max_cfl, 0.1);
+        assert_eq!(params.max_substeps, 1);
+        assert_eq!(params.separation_iterations, 100);
+        for name in [
+            "flip ratio",
+            "tolerance",
+            "over-relaxation",
+            "gravity",
+            "max CFL",
+            "max sub-steps",
+            "separation iterations",
+        ] {
+            assert!(
+                notes.iter().any(|n| n.starts_with(name)),
+                "no note for {name}: {notes:?}"
+            );
+        }
+        let mut notes = Vec::new();
+        assert_eq!(bad.particle_cap(&mut notes), 1000);
+        assert!(notes[0].contains("particle cap"));
+        let huge = FluidSettings {
+            max_particles: usize::MAX,
+            ..FluidSettings::default()
+        };
+        assert_eq!(huge.particle_cap(&mut Vec::new()), MAX_PARTICLE_CAP);
+    }
+
+    #[test]
+    fn sensible_settings_pass_through_without_notes() {
+        let (params, notes) = FluidSettings::default().to_params();
+        assert!(notes.is_empty(), "{notes:?}");
+        assert_eq!(params, FluidParams::default());
+    }
+}

@@ -8,15 +8,19 @@
 //! 1. [`step::integrate`]: advection, then gravity (a vector: sloshing tilts it);
 //! 2. [`step::sort`] then [`step::separate`]: reorder particles by cell, push overlapping ones
 //!    apart ([`separation`]);
-//! 3. [`step::collide`]: walls and obstacles, obstacles marked solid ([`boundary`]);
+//! 3. [`step::collide`]: walls and obstacles, obstacles marked solid ([`boundary`]); counts the
+//!    leaks and tunnelling it repairs, before repairing them;
 //! 4. [`step::to_grid`]: splat velocities onto the MAC faces, type cells ([`transfer`]);
 //! 5. [`step::update_density`]: particles per cell for drift compensation ([`density`]);
-//! 6. [`step::project`]: divergence-free velocity ([`pressure`]: SOR or MIC(0)-PCG);
-//! 7. [`step::to_particles`]: PIC/FLIP blend or APIC back to the particles ([`transfer`]).
+//! 6. [`step::project`]: divergence-free velocity ([`pressure`]: SOR, or PCG with a multigrid or
+//!    MIC(0) preconditioner);
+//! 7. [`step::to_particles`]: PIC/FLIP blend or APIC back to the particles ([`transfer`]);
+//!    then [`step::cull`] removes (and counts) any particle that went non-finite.
 //!
-//! [`cfl`] decides the sub-steps, [`diagnostics`] measures every step, [`scene`] builds the
-//! set-ups, [`parallel`] cuts stages into jobs for any thread pool, and [`Simulation`] ties it
-//! together for headless use.
+//! [`cfl`] decides the sub-steps (from particle speed and from how fast anything closes on an
+//! obstacle), [`diagnostics`] measures every step, [`scene`] builds the set-ups, [`sweep`]
+//! scripts an obstacle drag, [`parallel`] cuts stages into jobs for any thread pool, and
+//! [`Simulation`] ties it together for headless use.
 //!
 //! # Accuracy
 //! - Faces between two air cells are not extrapolated; the grid-to-particle step renormalises

@@ -140,10 +140,41 @@ pub fn run_case(case: StabilityCase, resolution: u32, seconds: f32) -> Stability
     }
 }
 
+/// One row read back from [`table`]'s Markdown: `(label, max speed, volume min, volume max,
+/// final volume, div RMS, leaks, non-finite)`.
+pub type PublishedRow = (String, f32, f32, f32, f32, f32, usize, usize);
+
+/// Reads the rows of a table written by [`table`].
+pub fn parse_table(text: &str) -> Result<Vec<PublishedRow>, String> {
+    text.lines()
+        .skip(2)
+        .filter(|l| l.starts_with('|'))
+        .map(|line| {
+            let cols: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+            let bad = || format!("cannot read stability row {line:?}");
+            if cols.len() < 9 {
+                return Err(bad());
+            }
+            let f = |s: &str| s.parse::<f32>().map_err(|_| bad());
+            let (lo, hi) = cols[2].split_once("..").ok_or_else(bad)?;
+            Ok((
+                cols[0].to_string(),
+                f(cols[1])?,
+                f(lo)?,
+                f(hi)?,
+                f(cols[3])?,
+                f(cols[4])?,
+                cols[5].parse().map_err(|_| bad())?,
+                cols[6].parse().map_err(|_| bad())?,
+            ))
+        })
+        .collect()
+}
+
 /// The rows as a Markdown table.
 pub fn table(rows: &[StabilityRow]) -> String {
     let mut out = String::from(
-        "| setting | max speed m/s | volume min..max | final volume | div RMS 1/s | leaks | NaN | max sub-steps | ms/step |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| setting | max speed m/s | volume min..max | final volume | div RMS 1/s | leaks | non-finite | max sub-steps | ms/step |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         out += &format!(
@@ -155,7 +186,7 @@ pub fn table(rows: &[StabilityRow]) -> String {
             r.final_volume,
             r.div_rms,
             r.leaks,
-            if r.nan { "yes" } else { "no" },
+            r.non_finite,
             r.substeps,
             r.step_ms
         );

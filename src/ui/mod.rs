@@ -137,7 +137,10 @@ fn panel(
             .max_rect(ctx.viewport_rect()),
     );
     let response = egui::Panel::left("controls").resizable(false).exact_size(330.0).show(&mut root, |ui| {
-        egui::ScrollArea::vertical().show(ui, |ui| {
+        // The panel is as tall as the window; whatever does not fit scrolls. (Drawn into a root
+        // Ui of our own, the panel does not know the window's height, so it is given here.)
+        let height = (ctx.viewport_rect().bottom() - ui.cursor().top() - 6.0).max(100.0);
+        egui::ScrollArea::vertical().max_height(height).auto_shrink([false, false]).show(ui, |ui| {
             ui.heading("flipbox");
             ui.label(format!("{:.0} FPS   {:.0} steps/s   {} particles", rates.fps, rates.steps_per_second, d.particles));
             ui.label(format!("{:.2} ms/step, {} sub-step(s)", d.step_ms, d.substeps));
