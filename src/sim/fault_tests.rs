@@ -3,20 +3,9 @@
 //! (The tests that the same counts stay at zero in normal runs live beside the scenarios in
 //! `physics_tests` and the stability matrix.)
 
+use super::physics_tests::scene;
 use super::*;
 use glam::Vec2;
-
-fn scene(kind: SceneKind, resolution: u32) -> Simulation {
-    Simulation::new(
-        SceneConfig {
-            kind,
-            resolution: Some(resolution),
-            ..Default::default()
-        }
-        .build()
-        .unwrap(),
-    )
-}
 
 fn total(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -> usize) -> usize {
     history.iter().map(f).sum()

@@ -3,7 +3,8 @@
 use super::*;
 use glam::Vec2;
 
-fn scene(kind: SceneKind, resolution: u32) -> Simulation {
+/// A scene at `resolution`, ready to step.
+pub(super) fn scene(kind: SceneKind, resolution: u32) -> Simulation {
     Simulation::new(
         SceneConfig {
             kind,
