@@ -1,7 +1,7 @@
 //! `flipbox`: the sandbox window, or a headless subcommand.
 
 use clap::Parser;
-use flipbox::cli::{Cli, Command, bench, run};
+use flipbox::cli::{Cli, Command, bench, run, scaling};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -20,6 +20,16 @@ fn main() -> ExitCode {
         Some(Command::Bench(args)) => match bench::execute(&args) {
             Ok(summary) => {
                 println!("{summary}");
+                ExitCode::SUCCESS
+            }
+            Err(message) => {
+                eprintln!("error: {message}");
+                ExitCode::from(2)
+            }
+        },
+        Some(Command::Scaling(args)) => match scaling::execute(&args) {
+            Ok(table) => {
+                println!("{table}");
                 ExitCode::SUCCESS
             }
             Err(message) => {

@@ -87,6 +87,8 @@ fn every_bad_run_flag_exits_2_and_names_the_flag() {
         (&["--steps", "5", "--seconds", "1"], "--seconds"),
         (&["--csv", "/nonexistent-folder/x.csv"], "--csv"),
         (&["--csv", "/tmp"], "--csv"),
+        (&["--threads", "0"], "--threads"),
+        (&["--threads", "5000"], "--threads"),
     ];
     for (flags, named) in cases {
         let mut args = vec!["run", "--res", "16", "--steps", "2"];
@@ -210,4 +212,30 @@ fn obstacle_swept_at_20_m_per_s_leaks_nothing_and_keeps_the_volume() {
     assert!(lo >= 0.97 && hi <= 1.02, "volume {lo:.4}..{hi:.4}");
     // It really was fast: the obstacle forced sub-steps.
     assert!(rows.iter().any(|r| r[substeps] >= 3.0));
+}
+
+#[test]
+fn scaling_writes_one_row_per_thread_count() {
+    let dir = scratch("scaling");
+    let out = flipbox(&[
+        "scaling",
+        "--res",
+        "16",
+        "--steps",
+        "25",
+        "--threads",
+        "1,2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(dir.join("scaling.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    assert!(rows[0].starts_with("threads,median_step_ms,integrate"));
+    assert!(rows[1].starts_with("1,") && rows[2].starts_with("2,"));
+    assert!(dir.join("scaling.png").exists() && dir.join("scaling.svg").exists());
+    let bad = flipbox(&["scaling", "--threads", "0", "--out", dir.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(stderr(&bad).contains("--threads"), "{}", stderr(&bad));
 }

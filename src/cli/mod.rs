@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod figures;
 pub mod run;
+pub mod scaling;
 
 use crate::render::{ColorMode, Overlay};
 use crate::sim::{SceneKind, SloshMode};
@@ -42,6 +43,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Time the sandbox's drawing into an offscreen image (for GPUs without a display).
     RenderBench(RenderBenchArgs),
+    /// Time the tank, stage by stage, against the number of compute threads.
+    Scaling(scaling::ScalingArgs),
 }
 
 /// Pressure solver choice on the command line.

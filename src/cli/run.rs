@@ -76,6 +76,9 @@ pub struct RunArgs {
     /// Replace an existing --csv file (only once the run has written the new one).
     #[arg(long)]
     pub force: bool,
+    /// Threads of the compute pool, 1 to 1024 (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Fault injection for tests: write NaN into one particle's position before this step.
     #[arg(long, hide = true, value_name = "STEP")]
     pub inject_nan_at: Option<u64>,
@@ -169,6 +172,11 @@ impl RunArgs {
                 res,
                 &format!("a whole number of cells in [{MIN_RESOLUTION}, {MAX_RESOLUTION}]"),
             ));
+        }
+        if let Some(n) = self.threads
+            && !(1..=1024).contains(&n)
+        {
+            return Err(bad("threads", n, "a whole number in [1, 1024]"));
         }
         if !(1..=10_000).contains(&self.iterations) {
             return Err(bad(
@@ -303,9 +311,20 @@ pub fn headless_app(
     slosh: SloshSettings,
     dt: f64,
 ) -> App {
+    headless_app_on(fluid, scene, slosh, dt, None)
+}
+
+/// [`headless_app`] with a compute pool of `threads` (one per core when `None`).
+pub fn headless_app_on(
+    fluid: FluidSettings,
+    scene: SceneSettings,
+    slosh: SloshSettings,
+    dt: f64,
+    threads: Option<usize>,
+) -> App {
     let mut app = App::new();
     app.add_plugins((
-        MinimalPlugins.set(crate::fluid::task_pool_plugin()),
+        MinimalPlugins.set(crate::fluid::task_pool_plugin_with(threads)),
         FluidPlugin::default(),
     ))
     .insert_resource(Time::<Fixed>::from_seconds(dt))
@@ -366,7 +385,7 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
         }
         None => None,
     };
-    let mut app = headless_app(plan.fluid, plan.scene, plan.slosh, args.dt);
+    let mut app = headless_app_on(plan.fluid, plan.scene, plan.slosh, args.dt, args.threads);
     let mut sweep = None;
     let bar = ProgressBar::new(plan.steps);
     bar.set_style(

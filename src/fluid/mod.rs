@@ -149,7 +149,15 @@ impl Plugin for FluidPlugin {
 /// two-core machine leaves the compute pool a single thread and the stages no parallelism. The
 /// simulation is this app's only heavy work, so compute gets all cores.
 pub fn task_pool_plugin() -> TaskPoolPlugin {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    task_pool_plugin_with(None)
+}
+
+/// [`task_pool_plugin`] with the compute pool at `threads` (all cores when `None`), for the
+/// scaling measurements.
+pub fn task_pool_plugin_with(threads: Option<usize>) -> TaskPoolPlugin {
+    let cores = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
     let options = TaskPoolOptions {
         compute: TaskPoolThreadAssignmentPolicy {
             min_threads: cores,

@@ -1,0 +1,257 @@
+//! `flipbox scaling`: ms per step, stage by stage, against the number of compute threads.
+//!
+//! Bevy's compute pool is sized once per process, so each thread count runs in a fresh
+//! `flipbox run --threads N` (this same binary, the same systems) and its CSV and summary are
+//! read back. Writes `scaling.csv` and the chart `scaling.svg` / `scaling.png`.
+
+use crate::sim::StageTimes;
+use clap::Args;
+use plotters::prelude::*;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Flags of `flipbox scaling`.
+#[derive(Args, Debug, Clone)]
+pub struct ScalingArgs {
+    /// Tank resolution (200 gives 106,908 particles).
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(8..=800))]
+    pub res: u32,
+    /// Steps per run (the median is taken over steps 20 onwards).
+    #[arg(long, default_value_t = 120, value_parser = clap::value_parser!(u64).range(25..=100_000))]
+    pub steps: u64,
+    /// Thread counts to run, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16")]
+    pub threads: Vec<usize>,
+    /// Folder for `scaling.csv` and the chart (created if missing).
+    #[arg(long, default_value = "bench")]
+    pub out: PathBuf,
+}
+
+/// One run's result.
+#[derive(Clone, Debug)]
+pub struct ScalingRow {
+    /// Compute threads.
+    pub threads: usize,
+    /// Median ms per step over steps 20 onwards.
+    pub median_ms: f32,
+    /// Mean ms per stage.
+    pub stages: StageTimes,
+}
+
+/// The median of `step_ms` over rows 20 onwards of a `flipbox run` CSV.
+fn median_step_ms(csv: &str) -> Option<f32> {
+    let mut lines = csv.lines();
+    let col = lines.next()?.split(',').position(|h| h == "step_ms")?;
+    let mut v: Vec<f32> = lines
+        .skip(20)
+        .filter_map(|l| l.split(',').nth(col)?.parse().ok())
+        .collect();
+    v.sort_by(f32::total_cmp);
+    v.get(v.len() / 2).copied()
+}
+
+/// Reads the "mean ms per stage: integrate 0.06, sort 0.52, …" line of a run summary.
+fn parse_stages(summary: &str) -> Option<StageTimes> {
+    let line = summary
+        .lines()
+        .find(|l| l.starts_with("mean ms per stage:"))?;
+    let mut t = StageTimes::default();
+    for part in line["mean ms per stage:".len()..].split(',') {
+        let mut it = part.split_whitespace();
+        let (name, value) = (it.next()?, it.next()?.parse::<f32>().ok()?);
+        let slot = match name {
+            "integrate" => &mut t.integrate,
+            "sort" => &mut t.sort,
+            "separate" => &mut t.separate,
+            "collide" => &mut t.collide,
+            "to_grid" => &mut t.to_grid,
+            "density" => &mut t.density,
+            "project" => &mut t.project,
+            "to_particles" => &mut t.to_particles,
+            "diagnose" => &mut t.diagnose,
+            _ => continue,
+        };
+        *slot = value;
+    }
+    Some(t)
+}
+
+/// Runs the tank once per thread count and writes the CSV and chart.
+pub fn execute(args: &ScalingArgs) -> Result<String, String> {
+    if args.threads.is_empty() || args.threads.iter().any(|&n| !(1..=1024).contains(&n)) {
+        return Err(format!(
+            "--threads {:?}: each must be a whole number in [1, 1024]",
+            args.threads
+        ));
+    }
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("--out {}: cannot create: {e}", args.out.display()))?;
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?;
+    let mut rows = Vec::new();
+    for &n in &args.threads {
+        let csv =
+            std::env::temp_dir().join(format!("flipbox-scaling-{}-{n}.csv", std::process::id()));
+        let out = Command::new(&exe)
+            .args(["run", "--scene", "tank", "--res", &args.res.to_string()])
+            .args([
+                "--steps",
+                &args.steps.to_string(),
+                "--threads",
+                &n.to_string(),
+            ])
+            .arg("--csv")
+            .arg(&csv)
+            .arg("--force")
+            .output()
+            .map_err(|e| format!("cannot run {}: {e}", exe.display()))?;
+        let text = std::fs::read_to_string(&csv).unwrap_or_default();
+        let _ = std::fs::remove_file(&csv);
+        if !out.status.success() {
+            return Err(format!(
+                "the run with {n} threads failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
+        }
+        let summary = String::from_utf8_lossy(&out.stdout);
+        let (Some(median_ms), Some(stages)) = (median_step_ms(&text), parse_stages(&summary))
+        else {
+            return Err(format!("cannot read the run with {n} threads"));
+        };
+        rows.push(ScalingRow {
+            threads: n,
+            median_ms,
+            stages,
+        });
+    }
+    let csv = table(&rows);
+    std::fs::write(args.out.join("scaling.csv"), &csv).map_err(|e| e.to_string())?;
+    let title = format!("tank res {}: ms per step against compute threads", args.res);
+    draw(
+        &args.out.join("scaling.svg"),
+        &args.out.join("scaling.png"),
+        &title,
+        &rows,
+    )?;
+    Ok(csv)
+}
+
+/// `scaling.csv`: threads, median ms per step, then the mean of each stage.
+pub fn table(rows: &[ScalingRow]) -> String {
+    let mut out = String::from("threads,median_step_ms");
+    for (name, _) in StageTimes::default().entries() {
+        let _ = write!(out, ",{name}");
+    }
+    out.push('\n');
+    for r in rows {
+        let _ = write!(out, "{},{:.3}", r.threads, r.median_ms);
+        for (_, v) in r.stages.entries() {
+            let _ = write!(out, ",{v:.3}");
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn draw(svg: &Path, png: &Path, title: &str, rows: &[ScalingRow]) -> Result<(), String> {
+    fn one<DB: DrawingBackend>(
+        root: DrawingArea<DB, plotters::coord::Shift>,
+        title: &str,
+        rows: &[ScalingRow],
+    ) -> Result<(), String> {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let xmax = rows.iter().map(|r| r.threads).max().unwrap_or(1) as f32;
+        let ymax = rows.iter().map(|r| r.median_ms).fold(1e-3, f32::max) * 1.2;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(16)
+            .x_label_area_size(40)
+            .y_label_area_size(56)
+            .build_cartesian_2d(
+                (0.8f32..xmax * 1.25).log_scale(),
+                (1e-2f32..ymax).log_scale(),
+            )
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("compute threads")
+            .y_desc("ms per step")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let mut series: Vec<(&str, Vec<(f32, f32)>)> = vec![(
+            "median step",
+            rows.iter()
+                .map(|r| (r.threads as f32, r.median_ms))
+                .collect(),
+        )];
+        for (k, (name, _)) in StageTimes::default().entries().iter().enumerate() {
+            let pts: Vec<(f32, f32)> = rows
+                .iter()
+                .map(|r| (r.threads as f32, r.stages.entries()[k].1.max(1e-2)))
+                .collect();
+            series.push((name, pts));
+        }
+        for (k, (name, pts)) in series.into_iter().enumerate() {
+            let colour = if k == 0 {
+                BLACK.to_rgba()
+            } else {
+                Palette99::pick(k - 1).to_rgba()
+            };
+            let width = if k == 0 { 3 } else { 2 };
+            chart
+                .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(width)))
+                .map_err(|e| e.to_string())?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 14, y)], colour.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, colour.filled())))
+                .map_err(|e| e.to_string())?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())
+    }
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        epaint_default_fonts::UBUNTU_LIGHT,
+    )
+    .map_err(|_| "cannot load the chart font".to_string())?;
+    one(
+        SVGBackend::new(svg, (1000, 700)).into_drawing_area(),
+        title,
+        rows,
+    )?;
+    one(
+        BitMapBackend::new(png, (1000, 700)).into_drawing_area(),
+        title,
+        rows,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_summary_and_csv_read_back() {
+        let summary = "x\nmean ms per stage: integrate 0.06, sort 0.52, separate 1.68, collide 0.55, to_grid 1.50, density 0.02, project 3.83, to_particles 1.08, diagnose 0.30\n";
+        let t = parse_stages(summary).unwrap();
+        assert_eq!((t.separate, t.project, t.diagnose), (1.68, 3.83, 0.30));
+        let mut csv = String::from("step,step_ms\n");
+        for k in 0..41 {
+            csv += &format!("{k},{}\n", k as f32);
+        }
+        // Rows 20..=40 hold 20..=40: the median is 30.
+        assert_eq!(median_step_ms(&csv), Some(30.0));
+        assert!(parse_stages("nothing").is_none());
+    }
+}
