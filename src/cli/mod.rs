@@ -1,6 +1,7 @@
 //! The command line: no subcommand opens the sandbox; `run` simulates headless.
 
 pub mod bench;
+mod charts;
 pub mod figures;
 pub mod run;
 pub mod scaling;
