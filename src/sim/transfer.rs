@@ -135,17 +135,25 @@ pub fn particles_to_grid(
 /// nodes, with the index of the lower-left node: `(c, [w00, w10, w01, w11])`.
 #[inline(always)]
 fn bilinear(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4]) {
-    let max_x = (grid.nx - 2) as f32;
-    let max_y = (grid.ny - 2) as f32;
-    // Truncation is `floor` for the non-negative coordinates inside the grid, and unlike
-    // `f32::floor` it needs no libm call on baseline x86-64.
-    let bx = (fx.max(0.0) as i32 as f32).min(max_x);
-    let by = (fy.max(0.0) as i32 as f32).min(max_y);
-    let tx = (fx - bx).clamp(0.0, 1.0);
-    let ty = (fy - by).clamp(0.0, 1.0);
+    // Truncation is `floor` for the non-negative coordinates inside the grid (and clamping in
+    // integers makes the rest the same); unlike `f32::floor` it needs no libm call on baseline
+    // x86-64, and unlike `f32::max`/`clamp` it carries no NaN handling into the hot loops.
+    let ix = (fx as i32).clamp(0, grid.nx as i32 - 2);
+    let iy = (fy as i32).clamp(0, grid.ny as i32 - 2);
+    let unit = |t: f32| {
+        if t < 0.0 {
+            0.0
+        } else if t > 1.0 {
+            1.0
+        } else {
+            t
+        }
+    };
+    let tx = unit(fx - ix as f32);
+    let ty = unit(fy - iy as f32);
     let (sx, sy) = (1.0 - tx, 1.0 - ty);
     (
-        bx as usize + by as usize * grid.nx,
+        ix as usize + iy as usize * grid.nx,
         [sx * sy, tx * sy, sx * ty, tx * ty],
     )
 }
