@@ -137,20 +137,11 @@ pub fn particles_to_grid(
 fn bilinear(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4]) {
     // Truncation is `floor` for the non-negative coordinates inside the grid (and clamping in
     // integers makes the rest the same); unlike `f32::floor` it needs no libm call on baseline
-    // x86-64, and unlike `f32::max`/`clamp` it carries no NaN handling into the hot loops.
+    // x86-64, and unlike `f32::max`/`min` it carries no NaN handling into the hot loops.
     let ix = (fx as i32).clamp(0, grid.nx as i32 - 2);
     let iy = (fy as i32).clamp(0, grid.ny as i32 - 2);
-    let unit = |t: f32| {
-        if t < 0.0 {
-            0.0
-        } else if t > 1.0 {
-            1.0
-        } else {
-            t
-        }
-    };
-    let tx = unit(fx - ix as f32);
-    let ty = unit(fy - iy as f32);
+    let tx = (fx - ix as f32).clamp(0.0, 1.0);
+    let ty = (fy - iy as f32).clamp(0.0, 1.0);
     let (sx, sy) = (1.0 - tx, 1.0 - ty);
     (
         ix as usize + iy as usize * grid.nx,
