@@ -1,7 +1,7 @@
 //! The step's measurements as a resource, with a short history for the panel's plots.
 
 use super::stages::{ParticleQuery, particle_slices};
-use super::{FluidGrid, FluidSystems, ObstacleBody, SimClock, StepControl, SubstepPlan};
+use super::{FluidGrid, FluidSystems, SimClock, StepControl, SubstepPlan};
 use crate::sim::{StepDiagnostics, diagnostics};
 use bevy::prelude::*;
 use std::collections::VecDeque;
@@ -27,13 +27,8 @@ pub struct FluidDiagnostics {
     pub total_non_finite: usize,
 }
 
-#[expect(
-    clippy::too_many_arguments,
-    reason = "a Bevy system reading what it measures"
-)]
 fn diagnose(
     mut particles: ParticleQuery,
-    obstacles: Query<&ObstacleBody>,
     grid: Res<FluidGrid>,
     mut clock: ResMut<SimClock>,
     mut plan: ResMut<SubstepPlan>,
@@ -47,19 +42,10 @@ fn diagnose(
     if control.paused && control.step_requests > 0 {
         control.step_requests -= 1;
     }
-    let solids: Vec<_> = obstacles.iter().map(|o| o.0).collect();
     let state = &grid.0;
     let mut d = particle_slices(&mut particles, |p, v, _| {
         let rest_volume = p.len() as f32 * state.particle_area();
-        diagnostics::measure(
-            &state.grid,
-            p,
-            v,
-            &solids,
-            state.tank,
-            state.particle_mass(),
-            rest_volume,
-        )
+        diagnostics::measure(&state.grid, p, v, state.particle_mass(), rest_volume)
     });
     plan.times.diagnose = t.elapsed().as_secs_f32() * 1000.0;
     d.step = clock.steps;

@@ -7,7 +7,7 @@ use super::{
 use crate::sim::boundary::LeakCount;
 use crate::sim::diagnostics::elapsed_ms;
 use crate::sim::parallel::{Executor, Job};
-use crate::sim::{self, FluidParams, StageTimes, cfl, step};
+use crate::sim::{self, FluidParams, StageTimes, step};
 use bevy::prelude::*;
 use bevy::tasks::{ComputeTaskPool, TaskPool};
 use bytemuck::TransparentWrapper;
@@ -149,7 +149,7 @@ fn cull_non_finite(
         return;
     }
     for (entity, p, v) in &particles.p1() {
-        if !(p.0.is_finite() && v.0.is_finite()) {
+        if !step::is_finite_particle(p.0, v.0) {
             commands.entity(entity).despawn();
         }
     }
@@ -187,15 +187,9 @@ fn plan_substeps(
 ) {
     let dt = time.timestep().as_secs_f32();
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
-    let p = &active.0;
-    let (speed, near) = particle_slices(&mut particles, |pos, v, _| {
-        (
-            step::max_speed(v, &solids, p.gravity, dt),
-            cfl::obstacle_substeps(&solids, pos, v, dt, p.max_substeps),
-        )
+    let count = particle_slices(&mut particles, |pos, v, _| {
+        step::plan_substeps(&grid.0, pos, v, &solids, &active.0, dt)
     });
-    let count =
-        cfl::substeps(speed, dt, grid.0.grid.cell_size, p.max_cfl, p.max_substeps).max(near);
     plan.count = count;
     plan.dt = dt / count as f32;
 }

@@ -90,7 +90,7 @@ pub struct LeakCount {
     /// did not allow for. (Entering the wall is ordinary contact: every FLIP step carries some
     /// particles a little past the wall face, and the clamp puts them back where a continuous
     /// collision would have stopped them.)
-    pub inside: usize,
+    pub escaped: usize,
     /// Particles whose path this sub-step, seen from the obstacle, crossed an obstacle: out the
     /// other side, or so deep that the push-out sends them to the far side.
     pub tunnelled: usize,
@@ -101,13 +101,13 @@ pub struct LeakCount {
 impl LeakCount {
     /// Every leak found.
     pub fn total(&self) -> usize {
-        self.inside + self.tunnelled + self.unresolved
+        self.escaped + self.tunnelled + self.unresolved
     }
 }
 
 impl std::ops::AddAssign for LeakCount {
     fn add_assign(&mut self, o: Self) {
-        self.inside += o.inside;
+        self.escaped += o.escaped;
         self.tunnelled += o.tunnelled;
         self.unresolved += o.unresolved;
     }
@@ -148,7 +148,7 @@ fn crossed_disk(a: Vec2, b: Vec2, r: f32, margin: f32) -> bool {
     let r2 = r * r;
     let core = (r - margin).max(0.0);
     if a.length_squared() < r2 {
-        return false; // started inside: counted as `inside`, not as a crossing
+        return false; // started inside: the last correction counted it as unresolved
     }
     let d = b - a;
     let dd = d.length_squared();
@@ -211,16 +211,15 @@ pub fn collide_particles(
             Some(&s) => s,
             None => *p - (*v - motion.dv) * motion.dt,
         };
-        let past_wall = p.cmplt(walls.0).any() || p.cmpgt(walls.1).any();
-        let inside = past_wall;
+        let escaped = p.cmplt(walls.0).any() || p.cmpgt(walls.1).any();
         // A particle already inside an obstacle at the start was left there by the last
         // correction, which counted it as unresolved; only new crossings are counted here.
         let tunnelled = detect.iter().any(|o| {
             let before = start - (o.position - o.velocity * motion.dt);
             crossed_disk(before, *p - o.position, o.radius, radius.max(0.0))
         });
-        count.inside += inside as usize;
-        count.tunnelled += (tunnelled && !inside) as usize;
+        count.escaped += escaped as usize;
+        count.tunnelled += (tunnelled && !escaped) as usize;
 
         for _ in 0..2 {
             for o in obstacles {
@@ -270,15 +269,6 @@ pub fn is_leak(p: Vec2, obstacles: &[Obstacle], tank: Tank) -> bool {
             .any(|o| p.distance(o.position) < o.radius - slack)
 }
 
-/// Particles inside an obstacle or outside the tank right now (non-finite ones excluded: they
-/// are counted as such).
-pub fn count_leaks(positions: &[Vec2], obstacles: &[Obstacle], tank: Tank) -> usize {
-    positions
-        .iter()
-        .filter(|p| p.is_finite() && is_leak(**p, obstacles, tank))
-        .count()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -311,7 +301,7 @@ mod tests {
         assert_eq!(leaks.total(), 0);
         assert!((p[0].distance(o.position) - 1.1).abs() < 1e-5);
         assert!((v[0] - Vec2::new(2.0, 1.0)).length() < 1e-6, "v = {}", v[0]);
-        assert_eq!(count_leaks(&p, &[o], tank), 0);
+        assert!(!is_leak(p[0], &[o], tank));
     }
 
     #[test]
@@ -335,7 +325,7 @@ mod tests {
                 stop,
             );
             assert_eq!(
-                leaks.inside, 1,
+                leaks.escaped, 1,
                 "through the 0.1 m walls, before correction"
             );
             assert_eq!(leaks.unresolved, 0);

@@ -33,19 +33,17 @@ pub const OBSTACLE_TRAVEL: f32 = 0.6;
 /// Sub-steps so that nothing closes on an obstacle by more than [`OBSTACLE_TRAVEL`] of its
 /// radius in one: the obstacle itself, and every particle close enough to reach it this step,
 /// at its speed of approach (one pass over the particles, a distance test per obstacle).
+/// `fastest` is the largest particle speed, m/s, which bounds how far away a particle can start
+/// and still reach an obstacle.
 pub fn obstacle_substeps(
     obstacles: &[Obstacle],
     positions: &[Vec2],
     velocities: &[Vec2],
+    fastest: f32,
     dt: f32,
     max_substeps: u32,
 ) -> u32 {
     let mut worst = 0.0f32;
-    let fastest = velocities
-        .iter()
-        .map(|v| v.length_squared())
-        .fold(0.0f32, f32::max)
-        .sqrt();
     for o in obstacles.iter().filter(|o| o.radius > 0.0) {
         let limit = OBSTACLE_TRAVEL * o.radius;
         let mut relative = o.velocity.length();
@@ -85,22 +83,22 @@ mod tests {
         };
         let dt = 1.0 / 60.0;
         // 4 m/s over 1/60 s is 0.067 m, under 0.6 of 0.15 m: one step.
-        assert_eq!(obstacle_substeps(&[slow], &[], &[], dt, 10), 1);
+        assert_eq!(obstacle_substeps(&[slow], &[], &[], 0.0, dt, 10), 1);
         // 20 m/s is 0.33 m a step, 3.7 times 0.09 m: four sub-steps.
         let fast = Obstacle {
             velocity: Vec2::new(0.0, -20.0),
             ..slow
         };
-        assert_eq!(obstacle_substeps(&[slow, fast], &[], &[], dt, 10), 4);
-        assert_eq!(obstacle_substeps(&[fast], &[], &[], dt, 2), 2);
-        assert_eq!(obstacle_substeps(&[], &[], &[], dt, 10), 1);
+        assert_eq!(obstacle_substeps(&[slow, fast], &[], &[], 0.0, dt, 10), 4);
+        assert_eq!(obstacle_substeps(&[fast], &[], &[], 0.0, dt, 2), 2);
+        assert_eq!(obstacle_substeps(&[], &[], &[], 0.0, dt, 10), 1);
         // A particle flying at the slow disk at 10 m/s closes at 14 m/s, 0.23 m a step: three
         // sub-steps; the same particle far away changes nothing.
         let near = [Vec2::new(1.2, 1.0)];
         let far = [Vec2::new(5.0, 5.0)];
         let v = [Vec2::new(-10.0, 0.0)];
-        assert_eq!(obstacle_substeps(&[slow], &near, &v, dt, 10), 3);
-        assert_eq!(obstacle_substeps(&[slow], &far, &v, dt, 10), 1);
+        assert_eq!(obstacle_substeps(&[slow], &near, &v, 10.0, dt, 10), 3);
+        assert_eq!(obstacle_substeps(&[slow], &far, &v, 10.0, dt, 10), 1);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! the density grid at half the rest density, which ignores lone spray particles (one particle
 //! alone in a cell reaches only about a third of it).
 
-use super::{MacGrid, Obstacle, Tank, boundary, density};
+use super::{MacGrid, density};
 use glam::Vec2;
 use std::time::Instant;
 
@@ -228,13 +228,13 @@ pub fn front_position(grid: &MacGrid) -> f32 {
     (i as f32 + 1.0) * h - h
 }
 
-/// Everything but the timings and the solver figures, which the step fills in.
+/// Everything but the timings, the solver figures and the fault counts, which the step fills
+/// in (the collision stage counts leaks before it repairs them; a count taken here, after the
+/// repair, would always read zero).
 pub fn measure(
     grid: &MacGrid,
     positions: &[Vec2],
     velocities: &[Vec2],
-    obstacles: &[Obstacle],
-    tank: Tank,
     particle_mass: f32,
     rest_volume: f32,
 ) -> StepDiagnostics {
@@ -251,8 +251,6 @@ pub fn measure(
             0.0
         },
         fluid_cells: grid.fluid_cells.len(),
-        // Particles in a solid right now; the step adds what its collision stages found.
-        leaks: boundary::count_leaks(positions, obstacles, tank),
         front_x: front_position(grid),
         surface_left: surface_height(grid, 2),
         surface_right: surface_height(grid, grid.nx - 3),

@@ -9,7 +9,7 @@ use super::diagnostics::elapsed_ms;
 use super::parallel::Serial;
 use super::{
     FluidParams, FluidState, Obstacle, ProjectionStats, Scene, SceneKind, Slosh, StageTimes,
-    StepDiagnostics, cfl, diagnostics, step,
+    StepDiagnostics, diagnostics, step,
 };
 use glam::{Mat2, Vec2};
 use std::time::Instant;
@@ -86,16 +86,14 @@ impl Simulation {
             step::cull(&mut self.positions, &mut self.velocities, &mut self.affine);
         let gravity = self.gravity();
         self.params.gravity = gravity;
-        let speed = step::max_speed(&self.velocities, &self.obstacles, gravity, dt);
-        let h = self.state.grid.cell_size;
-        let max = self.params.max_substeps;
-        let n = cfl::substeps(speed, dt, h, self.params.max_cfl, max).max(cfl::obstacle_substeps(
-            &self.obstacles,
+        let n = step::plan_substeps(
+            &self.state,
             &self.positions,
             &self.velocities,
+            &self.obstacles,
+            &self.params,
             dt,
-            max,
-        ));
+        );
         let sub_dt = dt / n as f32;
         let mut times = StageTimes::default();
         let mut iterations = 0;
@@ -171,8 +169,6 @@ impl Simulation {
             &self.state.grid,
             &self.positions,
             &self.velocities,
-            &self.obstacles,
-            self.state.tank,
             self.state.particle_mass(),
             rest_volume,
         );

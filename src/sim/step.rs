@@ -13,7 +13,7 @@ use super::parallel::{Executor, for_chunks2, map_chunks2};
 use super::transfer::SplatBuffers;
 use super::{
     FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank,
-    boundary, density, pressure, separation, transfer,
+    boundary, cfl, density, pressure, separation, transfer,
 };
 use glam::{Mat2, Vec2};
 
@@ -75,9 +75,19 @@ impl FluidState {
     }
 }
 
-/// Largest speed of any particle or obstacle after gravity acts for `dt`, for the CFL rule.
-pub fn max_speed(velocities: &[Vec2], obstacles: &[Obstacle], gravity: Vec2, dt: f32) -> f32 {
-    let particles = velocities
+/// Sub-steps for a step of `dt`: as many as the CFL rule asks for the fastest particle or
+/// obstacle (after gravity acts for `dt`), and as many as anything closing on an obstacle needs
+/// ([`cfl::obstacle_substeps`]). The sandbox and [`Simulation`](super::Simulation) both plan
+/// with this.
+pub fn plan_substeps(
+    state: &FluidState,
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    obstacles: &[Obstacle],
+    params: &FluidParams,
+    dt: f32,
+) -> u32 {
+    let fastest = velocities
         .iter()
         .map(|v| v.length_squared())
         .fold(0.0f32, f32::max)
@@ -86,7 +96,11 @@ pub fn max_speed(velocities: &[Vec2], obstacles: &[Obstacle], gravity: Vec2, dt:
         .iter()
         .map(|o| o.velocity.length())
         .fold(0.0f32, f32::max);
-    particles.max(solids) + gravity.length() * dt
+    let speed = fastest.max(solids) + params.gravity.length() * dt;
+    let (h, max) = (state.grid.cell_size, params.max_substeps);
+    cfl::substeps(speed, dt, h, params.max_cfl, max).max(cfl::obstacle_substeps(
+        obstacles, positions, velocities, fastest, dt, max,
+    ))
 }
 
 /// Stage 1: advection with the last projected velocity, then gravity; obstacles move by their
@@ -235,10 +249,10 @@ pub fn collide(
     total
 }
 
-/// Whether particle `k` holds a NaN or infinite position or velocity.
+/// Whether a particle's position and velocity are both finite (the test every NaN check uses).
 #[inline]
-pub fn is_non_finite(positions: &[Vec2], velocities: &[Vec2], k: usize) -> bool {
-    !(positions[k].is_finite() && velocities[k].is_finite())
+pub fn is_finite_particle(position: Vec2, velocity: Vec2) -> bool {
+    position.is_finite() && velocity.is_finite()
 }
 
 /// Counts particles with a non-finite position or velocity, in parallel chunks. The caller
@@ -251,7 +265,7 @@ pub fn count_non_finite(
     map_chunks2(exec, positions, velocities, |_, p, v| {
         p.iter()
             .zip(v.iter())
-            .filter(|(p, v)| !(p.is_finite() && v.is_finite()))
+            .filter(|(p, v)| !is_finite_particle(**p, **v))
             .count()
     })
     .into_iter()
@@ -267,20 +281,15 @@ pub fn cull(
     affine: &mut Vec<Mat2>,
 ) -> usize {
     let n = positions.len();
-    let all_finite = positions
+    let mut pairs = positions.iter().zip(velocities.iter());
+    if pairs.all(|(p, v)| is_finite_particle(*p, *v)) {
+        return 0;
+    }
+    let keep: Vec<bool> = positions
         .iter()
         .zip(velocities.iter())
-        .all(|(p, v)| p.is_finite() && v.is_finite());
-    if all_finite {
-        return 0;
-    }
-    let keep: Vec<bool> = (0..n)
-        .map(|k| !is_non_finite(positions, velocities, k))
+        .map(|(p, v)| is_finite_particle(*p, *v))
         .collect();
-    let gone = keep.iter().filter(|k| !**k).count();
-    if gone == 0 {
-        return 0;
-    }
     let mut it = keep.iter();
     positions.retain(|_| *it.next().unwrap_or(&true));
     let mut it = keep.iter();
@@ -289,7 +298,7 @@ pub fn cull(
         let mut it = keep.iter();
         affine.retain(|_| *it.next().unwrap_or(&true));
     }
-    gone
+    keep.iter().filter(|k| !**k).count()
 }
 
 /// Stage 4: particle velocities onto the grid, cell typing.

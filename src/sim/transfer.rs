@@ -48,8 +48,9 @@ pub struct SplatBuffers {
     v_faces: Vec<[f32; 3]>,
 }
 
-/// Rows `[lo, hi]` that bilinear stencils of particles with heights in `[min_y, max_y]` touch.
-fn touched_rows(grid: &MacGrid, positions: &[Vec2]) -> (usize, usize) {
+/// The band of grid rows that the bilinear stencils of `positions` touch, as its first row and
+/// its length in cells (`(0, 0)` for no particles).
+fn band(grid: &MacGrid, positions: &[Vec2]) -> (usize, usize) {
     let (lo, hi) = positions.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| {
         (lo.min(p.y), hi.max(p.y))
     });
@@ -58,7 +59,8 @@ fn touched_rows(grid: &MacGrid, positions: &[Vec2]) -> (usize, usize) {
     }
     let top = grid.ny - 1;
     let row = |y: f32| ((y * grid.inv_cell_size).max(0.0) as usize).min(top);
-    (row(lo).saturating_sub(1), (row(hi) + 1).min(top))
+    let (first, last) = (row(lo).saturating_sub(1), (row(hi) + 1).min(top));
+    (first, (last + 1 - first) * grid.nx)
 }
 
 /// Splats particle velocities onto the grid faces, remembers the result for FLIP, enforces the
@@ -160,12 +162,7 @@ fn splat_velocities<const APIC: bool>(
 ) {
     let nx = grid.nx;
     let h = grid.cell_size;
-    let (lo, hi) = touched_rows(grid, positions);
-    let len = if positions.is_empty() {
-        0
-    } else {
-        (hi + 1 - lo) * nx
-    };
+    let (lo, len) = band(grid, positions);
     acc.row0 = lo;
     for a in [&mut acc.u, &mut acc.v] {
         a.clear();
@@ -224,17 +221,10 @@ pub fn splat_density(
             .map(|(k, acc)| {
                 let pos = &positions[bounds[k]..bounds[k + 1]];
                 Box::new(move || {
-                    let (lo, hi) = touched_rows(grid, pos);
+                    let (lo, len) = band(grid, pos);
                     acc.row0 = lo;
                     acc.density.clear();
-                    acc.density.resize(
-                        if pos.is_empty() {
-                            0
-                        } else {
-                            (hi + 1 - lo) * grid.nx
-                        },
-                        0.0,
-                    );
+                    acc.density.resize(len, 0.0);
                     let at = lo * grid.nx;
                     for &p in pos {
                         let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
