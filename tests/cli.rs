@@ -17,6 +17,23 @@ fn scratch(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// The named columns of a `flipbox run` CSV, one `Vec` per column, every row.
+fn columns(path: &std::path::Path, names: &[&str]) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at: Vec<usize> = names
+        .iter()
+        .map(|n| header.iter().position(|h| h == n).unwrap())
+        .collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    at.iter()
+        .map(|&c| rows.iter().map(|r| r[c]).collect())
+        .collect()
+}
+
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
@@ -155,17 +172,10 @@ fn a_step_that_produces_nan_exits_3_and_says_so() {
     assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
     assert!(stderr(&out).contains("NaN"), "{}", stderr(&out));
     // The CSV still records the whole run, the bad step included.
-    let text = std::fs::read_to_string(&path).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "non_finite").unwrap();
-    let counts: Vec<usize> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
-        .collect();
+    let counts = &columns(&path, &["non_finite"])[0];
     assert_eq!(counts.len(), 10);
-    assert_eq!(counts.iter().sum::<usize>(), 1, "{counts:?}");
-    assert_eq!(counts[4], 1, "{counts:?}");
+    assert_eq!(counts.iter().sum::<f64>(), 1.0, "{counts:?}");
+    assert_eq!(counts[4], 1.0, "{counts:?}");
 }
 
 #[test]
@@ -189,29 +199,17 @@ fn obstacle_swept_at_20_m_per_s_leaks_nothing_and_keeps_the_volume() {
         path.to_str().unwrap(),
     ]);
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
-    let text = std::fs::read_to_string(&path).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (leaks, non_finite, volume, substeps) = (
-        col("leaks"),
-        col("non_finite"),
-        col("volume_ratio"),
-        col("substeps"),
-    );
-    let rows: Vec<Vec<f64>> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
-    assert_eq!(rows.len(), 1800);
-    assert_eq!(rows.iter().map(|r| r[leaks]).sum::<f64>(), 0.0);
-    assert_eq!(rows.iter().map(|r| r[non_finite]).sum::<f64>(), 0.0);
-    let (lo, hi) = rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
-        (a.min(r[volume]), b.max(r[volume]))
-    });
+    let cols = columns(&path, &["leaks", "non_finite", "volume_ratio", "substeps"]);
+    let (leaks, non_finite, volume, substeps) = (&cols[0], &cols[1], &cols[2], &cols[3]);
+    assert_eq!(leaks.len(), 1800);
+    assert_eq!(leaks.iter().sum::<f64>(), 0.0);
+    assert_eq!(non_finite.iter().sum::<f64>(), 0.0);
+    let (lo, hi) = volume
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
     assert!(lo >= 0.97 && hi <= 1.02, "volume {lo:.4}..{hi:.4}");
     // It really was fast: the obstacle forced sub-steps.
-    assert!(rows.iter().any(|r| r[substeps] >= 3.0));
+    assert!(substeps.iter().any(|&s| s >= 3.0));
 }
 
 #[test]
