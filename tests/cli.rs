@@ -65,6 +65,12 @@ fn every_bad_run_flag_exits_2_and_names_the_flag() {
         (&["--tolerance", "NaN"], "--tolerance"),
         (&["--tolerance", "1"], "--tolerance"),
         (&["--tolerance", "-1e-3"], "--tolerance"),
+        (&["--max-cfl", "0"], "--max-cfl"),
+        (&["--max-cfl", "-2"], "--max-cfl"),
+        (&["--max-cfl", "inf"], "--max-cfl"),
+        (&["--max-cfl", "101"], "--max-cfl"),
+        (&["--separation", "101"], "--separation"),
+        (&["--separation", "-1"], "--separation"),
         (&["--flip-ratio", "1.5"], "--flip-ratio"),
         (&["--flip-ratio", "-0.1"], "--flip-ratio"),
         (&["--flip-ratio", "NaN"], "--flip-ratio"),
@@ -236,4 +242,29 @@ fn scaling_writes_one_row_per_thread_count() {
     let bad = flipbox(&["scaling", "--threads", "0", "--out", dir.to_str().unwrap()]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(stderr(&bad).contains("--threads"), "{}", stderr(&bad));
+}
+
+#[test]
+fn max_cfl_and_separation_flags_change_the_run() {
+    let substeps = |extra: &[&str], name: &str| {
+        let csv = scratch(name);
+        let mut args = vec!["run", "--scene", "tank", "--res", "30", "--steps", "40"];
+        args.extend_from_slice(extra);
+        args.extend(["--csv", csv.to_str().unwrap(), "--force"]);
+        let out = flipbox(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let cols = columns(&csv, &["substeps", "volume_ratio"]);
+        let _ = std::fs::remove_file(&csv);
+        cols
+    };
+    let default = substeps(&[], "cfl_default.csv");
+    let fine = substeps(&["--max-cfl", "0.1"], "cfl_fine.csv");
+    let most = |c: &[f64]| c.iter().copied().fold(0.0, f64::max);
+    assert!(most(&default[0]) <= 2.0, "default: {:?}", default[0]);
+    assert!(most(&fine[0]) >= 3.0, "--max-cfl 0.1: {:?}", fine[0]);
+    // Without separation the particles clump: the volume ratio strays further from 1.
+    let off = substeps(&["--separation", "0"], "sep_off.csv");
+    let drift = |c: &[f64]| c.iter().map(|v| (v - 1.0).abs()).fold(0.0, f64::max);
+    assert_ne!(off[1], default[1], "--separation 0 changed nothing");
+    assert!(drift(&off[1]) > 0.0);
 }

@@ -479,7 +479,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         stages.push((r, n, s));
         bar.inc(1);
     }
-    std::fs::write(args.out.join("stages.csv"), &stages_csv).map_err(|e| e.to_string())?;
+    std::fs::write(args.out.join("stage_breakdown.csv"), &stages_csv).map_err(|e| e.to_string())?;
     both(&args.out, "stage_breakdown", (1000, 700), &Stages(&stages))?;
 
     // Stability matrix.

@@ -51,6 +51,14 @@ pub struct RunArgs {
     /// PIC/FLIP blend in [0, 1] (1 = pure FLIP).
     #[arg(long, default_value_t = 0.9, allow_hyphen_values = true)]
     pub flip_ratio: f32,
+    /// Largest distance, in cells, anything may travel in one sub-step, in [0.1, 100]; the
+    /// step is split when it would be exceeded.
+    #[arg(long, allow_hyphen_values = true)]
+    pub max_cfl: Option<f32>,
+    /// Particle separation passes per 1/60 s of simulated time, 0 to 100 (0 switches separation
+    /// off).
+    #[arg(long)]
+    pub separation: Option<u32>,
     /// Grid-to-particle transfer.
     #[arg(long, value_enum, default_value_t = TransferArg::Flip)]
     pub transfer: TransferArg,
@@ -187,6 +195,14 @@ impl RunArgs {
         }
         check_f32("tolerance", self.tolerance, 1e-7, 0.5)?;
         check_f32("flip-ratio", self.flip_ratio, 0.0, 1.0)?;
+        if let Some(c) = self.max_cfl {
+            check_f32("max-cfl", c, 0.1, 100.0)?;
+        }
+        if let Some(n) = self.separation
+            && n > 100
+        {
+            return Err(bad("separation", n, "a whole number of passes in [0, 100]"));
+        }
         check_f32("slosh-period", self.slosh_period, 0.05, 1000.0)?;
         check_f32("slosh-tilt", self.slosh_tilt, 0.0, 89.0)?;
         let sweep_speed = match (self.obstacle_path, self.obstacle_speed) {
@@ -221,6 +237,7 @@ impl RunArgs {
                 self.scene
             ));
         }
+        let defaults = FluidSettings::default();
         let fluid = FluidSettings {
             flip_ratio: self.flip_ratio,
             apic: self.transfer == TransferArg::Apic,
@@ -228,7 +245,9 @@ impl RunArgs {
             mic0: self.preconditioner == PreconditionerArg::Mic0,
             sor_iterations: self.iterations,
             tolerance: self.tolerance,
-            ..FluidSettings::default()
+            max_cfl: self.max_cfl.unwrap_or(defaults.max_cfl),
+            separation_iterations: self.separation.unwrap_or(defaults.separation_iterations),
+            ..defaults
         };
         let steps = match (self.steps, self.seconds) {
             (Some(0), _) => return Err(bad("steps", 0, "at least 1")),

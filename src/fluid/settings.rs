@@ -27,7 +27,8 @@ pub struct FluidSettings {
     pub over_relaxation: f32,
     /// PCG relative tolerance; lower is more incompressible and slower. Default: `1e-2`.
     pub tolerance: f32,
-    /// Particle separation passes per step; 0 switches separation off. Default: `2`.
+    /// Particle separation passes per 1/60 s of simulated time, spread over the sub-steps; 0
+    /// switches separation off. Default: `2`.
     pub separation_iterations: u32,
     /// Drift (volume) compensation in the pressure solve. Default: `true`.
     pub drift_compensation: bool,

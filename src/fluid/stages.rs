@@ -50,6 +50,8 @@ pub struct ActiveParams(pub FluidParams);
 pub struct SubstepPlan {
     /// Sub-steps this fixed step.
     pub count: u32,
+    /// The sub-step running now, from 0.
+    pub index: u32,
     /// Length of each, s.
     pub dt: f32,
     /// Stage times, summed over the sub-steps, ms.
@@ -196,7 +198,8 @@ fn plan_substeps(
 
 fn run_substeps(world: &mut World) {
     let count = world.resource::<SubstepPlan>().count;
-    for _ in 0..count {
+    for k in 0..count {
+        world.resource_mut::<SubstepPlan>().index = k;
         world.run_schedule(FluidSubstep);
     }
 }
@@ -259,6 +262,9 @@ fn sort(
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
 ) {
+    if !step::sorts_in_substep(&active.0, plan.dt, plan.index, plan.count) {
+        return;
+    }
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
         step::sort(&mut grid.0, p, v, a, &active.0)
@@ -272,9 +278,18 @@ fn separate(
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
 ) {
+    let passes = step::separation_passes(
+        active.0.separation_iterations,
+        plan.dt,
+        plan.index,
+        plan.count,
+    );
+    if passes == 0 {
+        return;
+    }
     let t = Instant::now();
     particle_slices(&mut particles, |p, _, _| {
-        step::separate(&mut grid.0, p, &active.0, &TaskPoolExecutor)
+        step::separate(&mut grid.0, p, &active.0, passes, &TaskPoolExecutor)
     });
     plan.times.separate += elapsed_ms(t);
 }

@@ -221,6 +221,16 @@ pub fn collide_particles(
         count.escaped += escaped as usize;
         count.tunnelled += (tunnelled && !escaped) as usize;
 
+        // Most particles touch nothing: inside the tank and out of every obstacle's reach, the
+        // passes below would leave them as they are and find no leak, so they are skipped.
+        let far = |o: &Obstacle| (*p - o.position).length_squared() >= (o.radius + radius).powi(2);
+        if p.cmpge(tank.min).all()
+            && p.cmple(tank.max).all()
+            && obstacles.iter().all(far)
+            && detect.iter().all(far)
+        {
+            continue;
+        }
         for _ in 0..2 {
             for o in obstacles {
                 let reach = o.radius + radius;

@@ -1,11 +1,12 @@
 //! What every step measures: the numbers the CSV, the panel and the tests read.
 //!
 //! Volume is judged from the particle density against the rest density (see
-//! [`super::density::fluid_volume`]); the dam-break front and the wall surface heights are read off
-//! the density grid at half the rest density, which ignores lone spray particles (one particle
-//! alone in a cell reaches only about a third of it).
+//! [`super::density::fluid_volume`]); the wall surface heights are read off the density grid at
+//! half the rest density, which ignores lone spray particles (one particle alone in a cell
+//! reaches only about a third of it). The dam-break front is measured in metres on the
+//! particles ([`super::front`]).
 
-use super::{MacGrid, density};
+use super::{MacGrid, density, front};
 use glam::Vec2;
 use std::time::Instant;
 
@@ -97,7 +98,7 @@ pub struct StepDiagnostics {
     /// Particles found with a NaN or infinite position or velocity this step (and removed).
     /// Should be zero.
     pub non_finite: usize,
-    /// Dam-break front: right end of the water touching the floor, m.
+    /// Dam-break front: right end of the water touching the floor, m ([`super::front`]).
     pub front_x: f32,
     /// Free-surface height next to the left wall, m.
     pub surface_left: f32,
@@ -210,24 +211,6 @@ pub fn surface_height(grid: &MacGrid, i: usize) -> f32 {
     (j as f32 + 0.5 + crossing(fa, fb)) * h - h
 }
 
-/// Right end of the water touching the floor, from the left wall: scans the two rows above the
-/// floor while they hold at least three quarters of a cell's rest density together.
-pub fn front_position(grid: &MacGrid) -> f32 {
-    if grid.rest_density <= 0.0 {
-        return 0.0;
-    }
-    let h = grid.cell_size;
-    let bottom = |i: usize| fill(grid, grid.index(i, 1)) + fill(grid, grid.index(i, 2));
-    let mut i = 1;
-    if bottom(i) < 0.75 {
-        return 0.0;
-    }
-    while i + 1 < grid.nx - 1 && bottom(i + 1) >= 0.75 {
-        i += 1;
-    }
-    (i as f32 + 1.0) * h - h
-}
-
 /// Everything but the timings, the solver figures and the fault counts, which the step fills
 /// in (the collision stage counts leaks before it repairs them; a count taken here, after the
 /// repair, would always read zero).
@@ -251,7 +234,17 @@ pub fn measure(
             0.0
         },
         fluid_cells: grid.fluid_cells.len(),
-        front_x: front_position(grid),
+        front_x: front::front_position(
+            positions,
+            if positions.is_empty() {
+                0.0
+            } else {
+                rest_volume / positions.len() as f32
+            },
+            grid.cell_size,
+            grid.cell_size * (grid.nx - 1) as f32,
+            grid.cell_size,
+        ),
         surface_left: surface_height(grid, 2),
         surface_right: surface_height(grid, grid.nx - 3),
         ..Default::default()

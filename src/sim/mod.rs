@@ -40,6 +40,7 @@ pub mod cfl;
 pub mod density;
 pub mod diagnostics;
 pub mod emitter;
+pub mod front;
 pub mod grid;
 pub mod parallel;
 pub mod params;

@@ -70,8 +70,9 @@ pub struct FluidParams {
     pub max_iterations: u32,
     /// Preconditioner of [`PressureSolver::Pcg`]. Default: [`Preconditioner::Multigrid`].
     pub preconditioner: Preconditioner,
-    /// Particle separation passes per step (Müller #18); `0` switches separation off, which lets
-    /// particles clump. Default: `2`.
+    /// Particle separation passes per 1/60 s of simulated time (Müller #18 runs them once a
+    /// 60 Hz frame), spread over the step's sub-steps ([`super::step::separation_passes`]);
+    /// `0` switches separation off, which lets particles clump. Default: `2`.
     pub separation_iterations: u32,
     /// Push compressed regions apart in the pressure solve (drift compensation, Müller #18), so
     /// that the fluid keeps its volume over long runs. Default: `true`.

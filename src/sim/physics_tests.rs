@@ -169,19 +169,29 @@ fn large_time_step_stays_stable_by_substepping() {
 #[test]
 fn dam_break_front_follows_martin_and_moyce() {
     // Martin & Moyce (1952), square column: Z = x/a ≈ 2.56 at T = t·√(2g/a) ≈ 2.2, i.e. t = 0.5 s for a = 1 m.
+    // Inviscid solvers lead the experiment by some 5–10% (gate removal, bed friction).
     let mut sim = scene(SceneKind::DamBreak, 48);
-    let history = run_for(&mut sim, 0.5, 1.0 / 60.0);
-    let front = history.last().unwrap().front_x;
+    let history = run_for(&mut sim, 1.0, 1.0 / 60.0);
+    let front = history[29].front_x;
     assert!(
-        (2.2..2.95).contains(&front),
+        (2.45..2.95).contains(&front),
         "front at {front} m after 0.5 s"
     );
-    assert!(
-        history
-            .windows(2)
-            .all(|w| w[1].front_x >= w[0].front_x - 0.05),
-        "the front retreated"
-    );
+    // Until it reaches the far wall at 6 m, the front never moves back by more than a particle
+    // radius (the rightmost particle of the last wet bin jostles; the old cell measure jumped
+    // back by metres).
+    let last = history.last().unwrap().front_x;
+    assert!(last < 5.9, "reached the wall already: {last}");
+    let r = sim.state.particle_radius;
+    for w in history.windows(2) {
+        assert!(
+            w[1].front_x >= w[0].front_x - r,
+            "the front retreated from {} to {} m at step {}",
+            w[0].front_x,
+            w[1].front_x,
+            w[1].step
+        );
+    }
 }
 
 #[test]

@@ -99,8 +99,8 @@ impl Simulation {
         let mut iterations = 0;
         let mut last = ProjectionStats::default();
         let mut leaks = LeakCount::default();
-        for _ in 0..n {
-            let (stats, found) = self.substep(sub_dt, &mut times);
+        for k in 0..n {
+            let (stats, found) = self.substep(sub_dt, k, n, &mut times);
             last = stats;
             leaks += found;
             iterations += last.iterations;
@@ -126,8 +126,14 @@ impl Simulation {
         &self.diagnostics
     }
 
-    /// The seven stages once.
-    fn substep(&mut self, dt: f32, times: &mut StageTimes) -> (ProjectionStats, LeakCount) {
+    /// The seven stages once, as sub-step `k` of `n`.
+    fn substep(
+        &mut self,
+        dt: f32,
+        k: u32,
+        n: u32,
+        times: &mut StageTimes,
+    ) -> (ProjectionStats, LeakCount) {
         let params = &self.params;
         let state = &mut self.state;
         let (pos, vel, aff) = (
@@ -139,10 +145,13 @@ impl Simulation {
         step::integrate(state, pos, vel, &mut self.obstacles, params, dt, &Serial);
         times.integrate += elapsed_ms(t);
         let t = Instant::now();
-        step::sort(state, pos, vel, aff, params);
+        if step::sorts_in_substep(params, dt, k, n) {
+            step::sort(state, pos, vel, aff, params);
+        }
         times.sort += elapsed_ms(t);
         let t = Instant::now();
-        step::separate(state, pos, params, &Serial);
+        let passes = step::separation_passes(params.separation_iterations, dt, k, n);
+        step::separate(state, pos, params, passes, &Serial);
         times.separate += elapsed_ms(t);
         let t = Instant::now();
         let leaks = step::collide(state, pos, vel, &self.obstacles, params, dt, &Serial);

@@ -174,19 +174,52 @@ pub fn sort(
     );
 }
 
-/// Stage 2: push overlapping particles apart (skipped when `collisions` is off).
+/// Simulated time that [`FluidParams::separation_iterations`] is counted over: Müller's #18
+/// runs its passes once a 60 Hz frame.
+pub const SEPARATION_PERIOD: f32 = 1.0 / 60.0;
+
+/// Separation passes that sub-step `k` of `n` (each `sub_dt` long) runs.
+///
+/// [`FluidParams::separation_iterations`] is a rate: passes per [`SEPARATION_PERIOD`] of
+/// simulated time, not per sub-step. Clumping grows with simulated time, so a step that the CFL
+/// rule cuts in three needs no more separation than one, and a 1/10 s step needs six times the
+/// passes of a 1/60 s one. The step's passes (rounded up) are spread over its sub-steps, front
+/// first: 2 passes over 3 sub-steps run as 1, 1, 0. Running the full count every sub-step made
+/// separation the largest stage at res 200, where the tank needs about 2.6 sub-steps a step.
+pub fn separation_passes(iterations: u32, sub_dt: f32, k: u32, n: u32) -> u32 {
+    let n = n.max(1);
+    if iterations == 0 {
+        return 0;
+    }
+    // The small allowance keeps 2 × (1/60) / (1/60) at 2 despite rounding.
+    let owed = iterations as f32 * sub_dt * n as f32 / SEPARATION_PERIOD;
+    let total = ((owed - 1e-3).ceil().max(1.0) as u64).min(u32::MAX as u64) as u32;
+    total / n + u32::from(k < total % n)
+}
+
+/// Whether sub-step `k` of `n` sorts the particles: the first one always (the order decays as the
+/// particles move, and every later stage reads them in it), and every one that separates (whose
+/// neighbour hash the sort builds).
+pub fn sorts_in_substep(params: &FluidParams, sub_dt: f32, k: u32, n: u32) -> bool {
+    k == 0
+        || (params.collisions && separation_passes(params.separation_iterations, sub_dt, k, n) > 0)
+}
+
+/// Stage 2: push overlapping particles apart, `passes` times (skipped when `collisions` is off;
+/// see [`separation_passes`]). The hash must be fresh: [`sort`] ran in this sub-step.
 pub fn separate(
     state: &mut FluidState,
     positions: &mut [Vec2],
     params: &FluidParams,
+    passes: u32,
     exec: &impl Executor,
 ) {
-    if params.collisions {
+    if params.collisions && passes > 0 {
         separation::separate_particles(
             &mut state.hash,
             positions,
             state.particle_radius,
-            params.separation_iterations,
+            passes,
             exec,
         );
     }
@@ -366,5 +399,59 @@ pub fn to_particles(
             params.flip_ratio,
             exec,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn separation_budget_follows_simulated_time_not_sub_steps() {
+        let frame = SEPARATION_PERIOD;
+        for iterations in [0, 1, 2, 3, 7] {
+            for n in 1..=10 {
+                let sub = frame / n as f32;
+                let passes: Vec<u32> = (0..n)
+                    .map(|k| separation_passes(iterations, sub, k, n))
+                    .collect();
+                // A 60 Hz step runs exactly the count, however it is cut.
+                assert_eq!(
+                    passes.iter().sum::<u32>(),
+                    iterations,
+                    "{iterations} over {n}"
+                );
+                // Front first, and never more than one pass apart.
+                assert!(passes.windows(2).all(|w| w[0] >= w[1]), "{passes:?}");
+                assert!(passes[0] - passes[n as usize - 1] <= 1, "{passes:?}");
+            }
+        }
+        assert_eq!(
+            (0..3)
+                .map(|k| separation_passes(2, frame / 3.0, k, 3))
+                .collect::<Vec<_>>(),
+            [1, 1, 0]
+        );
+        // A 1/10 s step in 10 sub-steps owes six frames' worth: 12 passes.
+        let big: u32 = (0..10).map(|k| separation_passes(2, 0.01, k, 10)).sum();
+        assert_eq!(big, 12);
+        // A 1/120 s step owes half a frame: one pass (rounded up, never zero).
+        assert_eq!(separation_passes(2, frame / 2.0, 0, 1), 1);
+        assert_eq!(separation_passes(1, frame / 4.0, 0, 1), 1);
+    }
+
+    #[test]
+    fn first_sub_step_always_sorts_and_separating_ones_do() {
+        let params = FluidParams::default();
+        let sub = SEPARATION_PERIOD / 3.0;
+        assert!(sorts_in_substep(&params, sub, 0, 3));
+        assert!(sorts_in_substep(&params, sub, 1, 3));
+        assert!(!sorts_in_substep(&params, sub, 2, 3));
+        let off = FluidParams {
+            separation_iterations: 0,
+            ..params
+        };
+        assert!(sorts_in_substep(&off, sub, 0, 4));
+        assert!(!sorts_in_substep(&off, sub, 1, 4));
     }
 }

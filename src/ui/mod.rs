@@ -219,7 +219,7 @@ fn panel(
                 ui.add(egui::Slider::new(&mut settings.tolerance, 1e-6..=1e-1).logarithmic(true).text("tolerance"));
                 ui.checkbox(&mut settings.mic0, "MIC(0) preconditioner (else multigrid)");
             }
-            ui.add(egui::Slider::new(&mut settings.separation_iterations, 0..=10).text("separation passes"));
+            ui.add(egui::Slider::new(&mut settings.separation_iterations, 0..=10).text("separation passes / frame"));
             ui.checkbox(&mut settings.drift_compensation, "drift compensation");
             ui.checkbox(&mut settings.fluid_solve, "fluid solve");
             ui.checkbox(&mut settings.collisions, "collisions");

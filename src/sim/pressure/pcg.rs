@@ -11,11 +11,75 @@
 //!
 //! All vectors are full-grid arrays kept at zero outside the fluid, so the stencils need no
 //! branches; only fluid cells are visited.
+//!
+//! The vector loops run in [`CHUNKS`] runs of fluid cells ([`CellChunks`]). The cells are in
+//! index order, so each run writes one contiguous stretch of each vector, and dot products are
+//! summed per run and then in run order: the same result on any number of threads.
 
 use super::PressureSystem;
 use super::multigrid::Multigrid;
-use crate::sim::parallel::Executor;
+use crate::sim::parallel::{CHUNKS, Executor, Job, Serial, chunk_bounds, split_at_bounds};
 use crate::sim::{CellType, Preconditioner};
+
+/// Fluid cells below which the vector loops stay on the calling thread (handing eight short
+/// loops to the pool would cost more than they take).
+const PARALLEL_FLUID: usize = 16_384;
+
+/// The fluid cells cut into [`CHUNKS`] runs, with the stretch of grid indices each run lies in.
+#[derive(Clone, Copy, Debug)]
+struct CellChunks {
+    /// Run `k` is `fluid_cells[cells[k]..cells[k + 1]]`.
+    cells: [usize; CHUNKS + 1],
+    /// ...and its cells' indices lie in `grid[k]..grid[k + 1]`.
+    grid: [usize; CHUNKS + 1],
+    /// Whether the runs go to the executor.
+    parallel: bool,
+}
+
+impl CellChunks {
+    fn new(fluid_cells: &[u32], n: usize, threads: usize) -> Self {
+        let cells = chunk_bounds(fluid_cells.len());
+        let mut grid = [n; CHUNKS + 1];
+        grid[0] = 0;
+        for k in 1..CHUNKS {
+            grid[k] = fluid_cells.get(cells[k]).map_or(n, |&c| c as usize);
+        }
+        Self {
+            cells,
+            grid,
+            parallel: threads > 1 && fluid_cells.len() >= PARALLEL_FLUID,
+        }
+    }
+
+    fn run(&self, exec: &impl Executor, jobs: Vec<Job>) {
+        if self.parallel {
+            exec.run(jobs);
+        } else {
+            Serial.run(jobs);
+        }
+    }
+
+    /// `Σ f(c)` over the fluid cells, summed per run and then in run order.
+    fn sum(
+        &self,
+        exec: &impl Executor,
+        fluid_cells: &[u32],
+        f: impl Fn(usize) -> f64 + Sync,
+    ) -> f64 {
+        let mut parts = [0.0f64; CHUNKS];
+        let f = &f;
+        let jobs: Vec<Job> = parts
+            .iter_mut()
+            .enumerate()
+            .map(|(k, part)| {
+                let run = &fluid_cells[self.cells[k]..self.cells[k + 1]];
+                Box::new(move || *part = run.iter().map(|&c| f(c as usize)).sum()) as Job
+            })
+            .collect();
+        self.run(exec, jobs);
+        parts.iter().sum()
+    }
+}
 
 const TUNING: f32 = 0.97;
 const SAFETY: f32 = 0.25;
@@ -126,15 +190,14 @@ pub fn solve_pcg(
         Preconditioner::Multigrid => multigrid.build(system, shape.cell_type, shape.ny),
     }
     let precon = &*precon;
+    let chunks = CellChunks::new(fluid_cells, n, exec.threads());
     let mut precondition = |r: &[f32], z: &mut [f32]| -> f64 {
         match preconditioner {
             Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, z),
             Preconditioner::Multigrid => {
                 multigrid.apply(r, z, exec);
-                fluid_cells
-                    .iter()
-                    .map(|&c| z[c as usize] as f64 * r[c as usize] as f64)
-                    .sum()
+                let z = &*z;
+                chunks.sum(exec, fluid_cells, |c| z[c] as f64 * r[c] as f64)
             }
         }
     };
@@ -146,33 +209,88 @@ pub fn solve_pcg(
     while iterations < max_iterations {
         iterations += 1;
         // z ← A·s, fused with s·z.
-        let mut sz = 0.0f64;
-        for &c in fluid_cells {
-            let c = c as usize;
-            let q = system.apply(s, c);
-            z[c] = q;
-            sz += s[c] as f64 * q as f64;
+        let mut parts = [0.0f64; CHUNKS];
+        {
+            let s = &*s;
+            let jobs: Vec<Job> = split_at_bounds(z, &chunks.grid)
+                .into_iter()
+                .zip(parts.iter_mut())
+                .enumerate()
+                .map(|(k, (z, part))| {
+                    let (run, at) = (
+                        &fluid_cells[chunks.cells[k]..chunks.cells[k + 1]],
+                        chunks.grid[k],
+                    );
+                    Box::new(move || {
+                        let mut sz = 0.0f64;
+                        for &c in run {
+                            let c = c as usize;
+                            let q = system.apply(s, c);
+                            z[c - at] = q;
+                            sz += s[c] as f64 * q as f64;
+                        }
+                        *part = sz;
+                    }) as Job
+                })
+                .collect();
+            chunks.run(exec, jobs);
         }
+        let sz: f64 = parts.iter().sum();
         if sz <= 0.0 {
             break;
         }
         let alpha = (sigma / sz) as f32;
         // p += α·s and r −= α·z, fused with max|r|.
-        r_max = 0.0;
-        for &c in fluid_cells {
-            let c = c as usize;
-            pressure[c] += alpha * s[c];
-            r[c] -= alpha * z[c];
-            r_max = r_max.max(r[c].abs());
+        let mut maxima = [0.0f32; CHUNKS];
+        {
+            let (s, z) = (&*s, &*z);
+            let jobs: Vec<Job> = split_at_bounds(pressure, &chunks.grid)
+                .into_iter()
+                .zip(split_at_bounds(r, &chunks.grid))
+                .zip(maxima.iter_mut())
+                .enumerate()
+                .map(|(k, ((p, r), max))| {
+                    let (run, at) = (
+                        &fluid_cells[chunks.cells[k]..chunks.cells[k + 1]],
+                        chunks.grid[k],
+                    );
+                    Box::new(move || {
+                        for &c in run {
+                            let c = c as usize;
+                            p[c - at] += alpha * s[c];
+                            r[c - at] -= alpha * z[c];
+                            *max = max.max(r[c - at].abs());
+                        }
+                    }) as Job
+                })
+                .collect();
+            chunks.run(exec, jobs);
         }
+        r_max = maxima.iter().copied().fold(0.0, f32::max);
         if r_max <= goal {
             break;
         }
         let sigma_new = precondition(r, z);
         let beta = (sigma_new / sigma) as f32;
-        for &c in fluid_cells {
-            let c = c as usize;
-            s[c] = z[c] + beta * s[c];
+        {
+            let z = &*z;
+            let jobs: Vec<Job> = split_at_bounds(s, &chunks.grid)
+                .into_iter()
+                .enumerate()
+                .map(|(k, s)| {
+                    let (run, at) = (
+                        &fluid_cells[chunks.cells[k]..chunks.cells[k + 1]],
+                        chunks.grid[k],
+                    );
+                    Box::new(move || {
+                        for &c in run {
+                            let c = c as usize;
+                            s[c - at] = z[c] + beta * s[c - at];
+                        }
+                    }) as Job
+                })
+                .collect();
+            chunks.run(exec, jobs);
         }
         sigma = sigma_new;
     }

@@ -12,12 +12,14 @@
 //! step only averages over faces next to fluid or solid and renormalises the weights, as Müller's
 //! Ten Minute Physics #18 does instead of an explicit extrapolation pass.
 
-use super::parallel::{CHUNKS, Executor, Job, chunk_bounds, split_at_bounds};
+mod avx2;
+mod to_particles;
+
+pub use to_particles::grid_to_particles;
+
+use super::parallel::{CHUNKS, Executor, Job, chunk_bounds};
 use super::{CellType, MacGrid, Transfer};
 use glam::{Mat2, Vec2};
-
-const U_OFFSET: Vec2 = Vec2::new(0.0, 0.5);
-const V_OFFSET: Vec2 = Vec2::new(0.5, 0.0);
 
 /// One chunk's splat accumulators, covering only the grid rows its particles touch.
 #[derive(Clone, Debug, Default)]
@@ -29,6 +31,8 @@ struct ChunkSplat {
     v: Vec<[f32; 2]>,
     /// `Σ w` per cell centre: the density.
     density: Vec<f32>,
+    /// Whether a particle's centre lies in the cell (the cell is fluid unless solid).
+    occupied: Vec<bool>,
 }
 
 /// Per-chunk accumulators for the particle-to-grid splats, reused between steps.
@@ -130,7 +134,17 @@ pub fn particles_to_grid(
     grid.u_prev.copy_from_slice(&grid.u);
     grid.v_prev.copy_from_slice(&grid.v);
     grid.enforce_solid_velocities();
-    classify_cells(grid, positions);
+    reset_cell_types(grid);
+    for acc in &buffers.chunks {
+        let at = acc.row0 * grid.nx;
+        let types = &mut grid.cell_type[at..at + acc.occupied.len()];
+        for (t, &o) in types.iter_mut().zip(&acc.occupied) {
+            if o && *t == CellType::Air {
+                *t = CellType::Fluid;
+            }
+        }
+    }
+    collect_fluid_cells(grid);
 }
 
 /// Bilinear weights of `f` (grid coordinates, already shifted to the lattice) on its four
@@ -151,8 +165,35 @@ fn bilinear(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4]) {
     )
 }
 
+/// Where one particle splats: the cell holding its centre, and the lower-left node and four
+/// weights of its `u`-face, `v`-face and cell-centre stencils.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Stencils {
+    cell: usize,
+    u: (usize, [f32; 4]),
+    v: (usize, [f32; 4]),
+    d: (usize, [f32; 4]),
+}
+
+/// The stencils of the particle at `p` (the portable twin of [`avx2::for_each_stencil`]).
+#[inline(always)]
+fn stencils(grid: &MacGrid, p: Vec2) -> Stencils {
+    let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+    // The cell holding the centre, as `MacGrid::cell_of` finds it ([`classify_cells`]).
+    let i = (gx as isize).clamp(0, grid.nx as isize - 1) as usize;
+    let j = (gy as isize).clamp(0, grid.ny as isize - 1) as usize;
+    Stencils {
+        cell: i + j * grid.nx,
+        u: bilinear(grid, gx, gy - 0.5),
+        v: bilinear(grid, gx - 0.5, gy),
+        d: bilinear(grid, gx - 0.5, gy - 0.5),
+    }
+}
+
 /// One chunk's splat into its band accumulator: velocities on the faces and, in the same pass,
-/// particle counts on the cell centres (the density), so the particles are read once.
+/// particle counts on the cell centres (the density), so the particles are read once. Without
+/// APIC the stencils come eight at a time from the AVX2 kernel where the CPU has one; the
+/// additions are the same, in the same order, either way.
 fn splat_velocities<const APIC: bool>(
     grid: &MacGrid,
     acc: &mut ChunkSplat,
@@ -170,13 +211,14 @@ fn splat_velocities<const APIC: bool>(
     }
     acc.density.clear();
     acc.density.resize(len, 0.0);
+    acc.occupied.clear();
+    acc.occupied.resize(len, false);
     let at = lo * nx;
     let corners = [0, 1, nx, nx + 1];
-    for (k, (&p, &vel)) in positions.iter().zip(velocities).enumerate() {
-        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
-        let (cu, wu) = bilinear(grid, gx, gy - 0.5);
-        let (cv, wv) = bilinear(grid, gx - 0.5, gy);
-        let (cd, wd) = bilinear(grid, gx - 0.5, gy - 0.5);
+    let mut add = |k: usize, s: &Stencils| {
+        let (p, vel) = (positions[k], velocities[k]);
+        acc.occupied[s.cell - at] = true;
+        let ((cu, wu), (cv, wv), (cd, wd)) = (s.u, s.v, s.d);
         let (u, v, d) = (
             &mut acc.u[cu - at..cu - at + nx + 2],
             &mut acc.v[cv - at..cv - at + nx + 2],
@@ -199,6 +241,14 @@ fn splat_velocities<const APIC: bool>(
             v[o][1] += wv[n];
             d[o] += wd[n];
         }
+    };
+    let done = if APIC {
+        0
+    } else {
+        avx2::for_each_stencil(grid, positions, &mut add)
+    };
+    for (k, &p) in positions.iter().enumerate().skip(done) {
+        add(k, &stencils(grid, p));
     }
 }
 
@@ -248,11 +298,10 @@ pub fn splat_density(
 }
 
 /// Solid where the grid says solid, fluid where a particle sits, air elsewhere; fills
-/// [`MacGrid::fluid_cells`].
+/// [`MacGrid::fluid_cells`]. ([`particles_to_grid`] does the same from the cells its splat
+/// marked, without a second pass over the particles.)
 pub fn classify_cells(grid: &mut MacGrid, positions: &[Vec2]) {
-    for (t, &s) in grid.cell_type.iter_mut().zip(&grid.solid) {
-        *t = if s { CellType::Solid } else { CellType::Air };
-    }
+    reset_cell_types(grid);
     for &p in positions {
         let (i, j) = grid.cell_of(p);
         let c = grid.index(i, j);
@@ -260,176 +309,22 @@ pub fn classify_cells(grid: &mut MacGrid, positions: &[Vec2]) {
             grid.cell_type[c] = CellType::Fluid;
         }
     }
+    collect_fluid_cells(grid);
+}
+
+/// Solid where the grid says solid, air elsewhere.
+fn reset_cell_types(grid: &mut MacGrid) {
+    for (t, &s) in grid.cell_type.iter_mut().zip(&grid.solid) {
+        *t = if s { CellType::Solid } else { CellType::Air };
+    }
+}
+
+/// Lists the fluid cells in index order.
+fn collect_fluid_cells(grid: &mut MacGrid) {
     grid.fluid_cells.clear();
     for (c, &t) in grid.cell_type.iter().enumerate() {
         if t == CellType::Fluid {
             grid.fluid_cells.push(c as u32);
-        }
-    }
-}
-
-/// Interpolates one velocity component at `p` over the faces that carry information, returning
-/// `(value, change since projection, gradient)`, or `None` if no face around `p` does. The
-/// gradient is only computed when `GRADIENT` is set (APIC).
-#[inline]
-fn gather<const GRADIENT: bool>(
-    grid: &MacGrid,
-    p: Vec2,
-    offset: Vec2,
-    neighbour: usize,
-    field: &[f32],
-    prev: &[f32],
-) -> Option<(f32, f32, Vec2)> {
-    let (idx, w, grad) = grid.stencil_with_gradient(p, offset);
-    let (mut ws, mut value, mut delta) = (0.0f32, 0.0f32, 0.0f32);
-    let (mut gw, mut gv) = (Vec2::ZERO, Vec2::ZERO);
-    for k in 0..4 {
-        let c = idx[k];
-        let known =
-            grid.cell_type[c] != CellType::Air || grid.cell_type[c - neighbour] != CellType::Air;
-        if known {
-            ws += w[k];
-            value += w[k] * field[c];
-            delta += w[k] * (field[c] - prev[c]);
-            if GRADIENT {
-                gw += grad[k];
-                gv += grad[k] * field[c];
-            }
-        }
-    }
-    if ws <= 0.0 {
-        return None;
-    }
-    let value = value / ws;
-    // Gradient of the renormalised interpolant Σwᵢuᵢ / Σwᵢ.
-    let gradient = if GRADIENT {
-        (gv - gw * value) / ws
-    } else {
-        Vec2::ZERO
-    };
-    Some((value, delta / ws, gradient))
-}
-
-/// Moves the projected grid velocities back to the particles.
-///
-/// With [`Transfer::Flip`], `v ← (1 − α)·v_PIC + α·(v + Δv_grid)` for `α = flip_ratio`. With
-/// [`Transfer::Apic`], `v ← v_PIC` and `affine ← ∇v_grid`. Each particle is independent, so the
-/// chunks run in parallel.
-#[expect(
-    clippy::too_many_arguments,
-    reason = "the grid, its gather scratch, three particle slices and the transfer's settings"
-)]
-pub fn grid_to_particles(
-    grid: &MacGrid,
-    buffers: &mut SplatBuffers,
-    positions: &[Vec2],
-    velocities: &mut [Vec2],
-    affine: &mut [Mat2],
-    transfer: Transfer,
-    flip_ratio: f32,
-    exec: &impl Executor,
-) {
-    let n = positions.len();
-    let apic = transfer == Transfer::Apic && affine.len() == n;
-    let bounds = chunk_bounds(n);
-    if !apic {
-        pack_faces(grid, buffers);
-        let faces = (&buffers.u_faces[..], &buffers.v_faces[..]);
-        let jobs: Vec<Job> = split_at_bounds(velocities, &bounds)
-            .into_iter()
-            .enumerate()
-            .map(|(k, vel)| {
-                let pos = &positions[bounds[k]..bounds[k + 1]];
-                Box::new(move || gather_flip(grid, faces, pos, vel, flip_ratio)) as Job
-            })
-            .collect();
-        exec.run(jobs);
-        return;
-    }
-    let jobs: Vec<Job> = split_at_bounds(velocities, &bounds)
-        .into_iter()
-        .zip(split_at_bounds(affine, &bounds))
-        .enumerate()
-        .map(|(k, (vel, aff))| {
-            let pos = &positions[bounds[k]..bounds[k + 1]];
-            Box::new(move || gather_apic(grid, pos, vel, aff)) as Job
-        })
-        .collect();
-    exec.run(jobs);
-}
-
-/// Packs each face as `(known, known·u, known·(u − u_prev))`, `known` being 1 for a face next
-/// to fluid or solid: the gather then reads one 12-byte record a face, with no branches on the
-/// cell types.
-fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers) {
-    let nx = grid.nx;
-    let n = grid.len();
-    let t = &grid.cell_type;
-    for (faces, field, prev, step) in [
-        (&mut buffers.u_faces, &grid.u, &grid.u_prev, 1),
-        (&mut buffers.v_faces, &grid.v, &grid.v_prev, nx),
-    ] {
-        faces.clear();
-        faces.extend((0..n).map(|c| {
-            let known = t[c] != CellType::Air || (c >= step && t[c - step] != CellType::Air);
-            if known {
-                [1.0, field[c], field[c] - prev[c]]
-            } else {
-                [0.0; 3]
-            }
-        }));
-    }
-}
-
-/// `(Σ w·known·x, Σ w·known·Δx) / Σ w·known` over a face record stencil, if any face is known.
-#[inline(always)]
-fn gather_faces(faces: &[[f32; 3]], c: usize, nx: usize, w: [f32; 4]) -> Option<(f32, f32)> {
-    let f = [faces[c], faces[c + 1], faces[c + nx], faces[c + nx + 1]];
-    let (mut ws, mut value, mut delta) = (0.0f32, 0.0f32, 0.0f32);
-    for k in 0..4 {
-        ws += w[k] * f[k][0];
-        value += w[k] * f[k][1];
-        delta += w[k] * f[k][2];
-    }
-    (ws > 0.0).then(|| (value / ws, delta / ws))
-}
-
-/// The PIC/FLIP gather of one chunk from the packed faces.
-fn gather_flip(
-    grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
-    positions: &[Vec2],
-    velocities: &mut [Vec2],
-    flip_ratio: f32,
-) {
-    let nx = grid.nx;
-    for (&p, vel) in positions.iter().zip(velocities.iter_mut()) {
-        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
-        let (cu, wu) = bilinear(grid, gx, gy - 0.5);
-        let (cv, wv) = bilinear(grid, gx - 0.5, gy);
-        if let Some((pic, delta)) = gather_faces(u_faces, cu, nx, wu) {
-            vel.x = (1.0 - flip_ratio) * pic + flip_ratio * (vel.x + delta);
-        }
-        if let Some((pic, delta)) = gather_faces(v_faces, cv, nx, wv) {
-            vel.y = (1.0 - flip_ratio) * pic + flip_ratio * (vel.y + delta);
-        }
-    }
-}
-
-/// The APIC gather of one chunk: the PIC velocity and the interpolant's gradient.
-fn gather_apic(grid: &MacGrid, positions: &[Vec2], velocities: &mut [Vec2], affine: &mut [Mat2]) {
-    let nx = grid.nx;
-    for ((&p, vel), c) in positions.iter().zip(velocities).zip(affine) {
-        let gu = gather::<true>(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
-        let gv = gather::<true>(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
-        *c = Mat2::ZERO;
-        if let Some((value, _, gradient)) = gu {
-            vel.x = value;
-            c.x_axis = gradient;
-        }
-        if let Some((value, _, gradient)) = gv {
-            vel.y = value;
-            c.y_axis = gradient;
         }
     }
 }
@@ -507,6 +402,29 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn splat_marks_the_same_fluid_cells_as_a_separate_classification() {
+        let mut grid = MacGrid::new(40, 30, 0.1);
+        let wall = grid.index(12, 7);
+        grid.solid[wall] = true;
+        // A scattered, unsorted set, so every chunk's band overlaps the others.
+        let positions: Vec<Vec2> = (0..3000u32)
+            .map(|k| {
+                let a = (k as f32 * 0.618_034).fract();
+                let b = (k as f32 * 0.414_214).fract();
+                Vec2::new(0.05 + a * 3.9, 0.05 + b * 2.9)
+            })
+            .collect();
+        let velocities = vec![Vec2::ZERO; positions.len()];
+        splat(&mut grid, &positions, &velocities, &[], Transfer::Flip);
+        let (types, cells) = (grid.cell_type.clone(), grid.fluid_cells.clone());
+        classify_cells(&mut grid, &positions);
+        assert_eq!(types, grid.cell_type);
+        assert_eq!(cells, grid.fluid_cells);
+        assert_eq!(types[wall], CellType::Solid);
+        assert!(cells.len() > 500, "{} fluid cells", cells.len());
     }
 
     #[test]

@@ -1,0 +1,409 @@
+//! The transfers' AVX2 kernels: the PIC/FLIP gather and the splat's stencils, eight particles
+//! at a time.
+//!
+//! The binary targets baseline x86-64, which has no AVX2, so these kernels are compiled with
+//! `#[target_feature(enable = "avx2")]` and chosen at run time, only when the CPU reports AVX2
+//! (Intel since 2013, AMD since 2015); elsewhere the portable loops run. A perf profile put the
+//! portable gather and splat at about 30 ns a particle each at res 200, most of it scalar
+//! bookkeeping: two or three bilinear stencils a particle (float to int, clamps, four weights
+//! each), and for the gather 24 loads from three-float face records. Here the stencils are
+//! computed for eight particles in one go and the gather's loads are hardware gathers; the
+//! splat's additions stay scalar, in particle order (eight lanes would collide on shared faces).
+//!
+//! Each kernel performs the portable loop's operations in the same order, lane by lane, and uses
+//! no fused multiply-add, so both give bit-identical results (tests check it on a tank's worth of
+//! random particles): which CPU ran a step never changes its result.
+
+use super::super::MacGrid;
+use super::Stencils;
+use glam::Vec2;
+
+/// Whether the AVX2 kernels can run here.
+fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Calls `f(k, stencils)` for the longest multiple of eight particles from the start of
+/// `positions`, in order, with their stencils computed eight at a time, and returns how many
+/// that was: zero where the CPU lacks AVX2, leaving every particle to the portable loop.
+pub(super) fn for_each_stencil(
+    grid: &MacGrid,
+    positions: &[Vec2],
+    f: impl FnMut(usize, &Stencils),
+) -> usize {
+    if !(available() && grid.nx >= 2 && grid.ny >= 2) {
+        return 0;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let n = positions.len() / 8 * 8;
+        // SAFETY: the CPU has AVX2 (checked above).
+        unsafe { stencils_avx2(grid, &positions[..n], f) };
+        n
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = f;
+        0
+    }
+}
+
+/// The bilinear stencil of eight points at grid coordinates `(fx, fy)`: the lower-left node's
+/// index and the four weights, as the portable `bilinear` computes them.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn bilinear8(
+    fx: std::arch::x86_64::__m256,
+    fy: std::arch::x86_64::__m256,
+    nx: i32,
+    ny: i32,
+) -> (std::arch::x86_64::__m256i, [std::arch::x86_64::__m256; 4]) {
+    use std::arch::x86_64::*;
+    let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
+    // `(f as i32).clamp(0, n − 2)`; truncation equals the saturating cast for every coordinate
+    // inside the grid, which is where collisions keep the particles.
+    let clamp_i = |v: __m256, hi: i32| {
+        _mm256_min_epi32(
+            _mm256_max_epi32(_mm256_cvttps_epi32(v), _mm256_setzero_si256()),
+            _mm256_set1_epi32(hi),
+        )
+    };
+    let (ix, iy) = (clamp_i(fx, nx - 2), clamp_i(fy, ny - 2));
+    // `(f − i as f32).clamp(0.0, 1.0)`.
+    let frac = |v: __m256, i: __m256i| {
+        _mm256_min_ps(
+            _mm256_max_ps(_mm256_sub_ps(v, _mm256_cvtepi32_ps(i)), zero),
+            one,
+        )
+    };
+    let (tx, ty) = (frac(fx, ix), frac(fy, iy));
+    let (sx, sy) = (_mm256_sub_ps(one, tx), _mm256_sub_ps(one, ty));
+    let w = [
+        _mm256_mul_ps(sx, sy),
+        _mm256_mul_ps(tx, sy),
+        _mm256_mul_ps(sx, ty),
+        _mm256_mul_ps(tx, ty),
+    ];
+    let c = _mm256_add_epi32(ix, _mm256_mullo_epi32(iy, _mm256_set1_epi32(nx)));
+    (c, w)
+}
+
+/// Loads the coordinates of eight particles, scaled to grid units.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn load8(
+    p8: &[Vec2],
+    inv: std::arch::x86_64::__m256,
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+    use std::arch::x86_64::*;
+    let (mut x, mut y) = ([0.0f32; 8], [0.0f32; 8]);
+    for k in 0..8 {
+        (x[k], y[k]) = (p8[k].x, p8[k].y);
+    }
+    // SAFETY: loads of eight floats from local arrays of eight.
+    unsafe {
+        (
+            _mm256_mul_ps(_mm256_loadu_ps(x.as_ptr()), inv),
+            _mm256_mul_ps(_mm256_loadu_ps(y.as_ptr()), inv),
+        )
+    }
+}
+
+/// The splat's stencils for eight particles at a time.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn stencils_avx2(grid: &MacGrid, positions: &[Vec2], mut f: impl FnMut(usize, &Stencils)) {
+    use std::arch::x86_64::*;
+    let (nx, ny) = (grid.nx as i32, grid.ny as i32);
+    let inv = _mm256_set1_ps(grid.inv_cell_size);
+    let half = _mm256_set1_ps(0.5);
+    // `(g as isize).clamp(0, n − 1)`: the cell holding the centre.
+    let clamp_cell = |v: __m256, hi: i32| {
+        _mm256_min_epi32(
+            _mm256_max_epi32(_mm256_cvttps_epi32(v), _mm256_setzero_si256()),
+            _mm256_set1_epi32(hi),
+        )
+    };
+    let store_i = |v: __m256i| {
+        let mut out = [0i32; 8];
+        // SAFETY: a store of eight integers into a local array of eight.
+        unsafe { _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, v) };
+        out
+    };
+    let store_w = |w: [__m256; 4]| {
+        let mut out = [[0.0f32; 8]; 4];
+        for (o, w) in out.iter_mut().zip(w) {
+            // SAFETY: a store of eight floats into a local array of eight.
+            unsafe { _mm256_storeu_ps(o.as_mut_ptr(), w) };
+        }
+        out
+    };
+    for (block, p8) in positions.chunks_exact(8).enumerate() {
+        let (gx, gy) = load8(p8, inv);
+        let (cu, wu) = bilinear8(gx, _mm256_sub_ps(gy, half), nx, ny);
+        let (cv, wv) = bilinear8(_mm256_sub_ps(gx, half), gy, nx, ny);
+        let (cd, wd) = bilinear8(_mm256_sub_ps(gx, half), _mm256_sub_ps(gy, half), nx, ny);
+        let cell = _mm256_add_epi32(
+            clamp_cell(gx, nx - 1),
+            _mm256_mullo_epi32(clamp_cell(gy, ny - 1), _mm256_set1_epi32(nx)),
+        );
+        let (cu, cv, cd, cell) = (store_i(cu), store_i(cv), store_i(cd), store_i(cell));
+        let (wu, wv, wd) = (store_w(wu), store_w(wv), store_w(wd));
+        for k in 0..8 {
+            let lane = |w: &[[f32; 8]; 4]| [w[0][k], w[1][k], w[2][k], w[3][k]];
+            let s = Stencils {
+                cell: cell[k] as usize,
+                u: (cu[k] as usize, lane(&wu)),
+                v: (cv[k] as usize, lane(&wv)),
+                d: (cd[k] as usize, lane(&wd)),
+            };
+            f(block * 8 + k, &s);
+        }
+    }
+}
+
+/// Gathers the longest multiple of eight particles from the start of `positions` with AVX2 and
+/// returns how many that was: zero where the CPU lacks AVX2, leaving every particle to the
+/// portable loop.
+pub(super) fn gather(
+    grid: &MacGrid,
+    faces: (&[[f32; 3]], &[[f32; 3]]),
+    positions: &[Vec2],
+    velocities: &mut [Vec2],
+    flip_ratio: f32,
+) -> usize {
+    let cells = grid.nx * grid.ny;
+    let fits = faces.0.len() >= cells && faces.1.len() >= cells && grid.nx >= 2 && grid.ny >= 2;
+    if !(fits && available()) {
+        return 0;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let n = positions.len().min(velocities.len()) / 8 * 8;
+        // SAFETY: the CPU has AVX2 (checked above), and both face arrays hold a record for every
+        // cell of the grid (checked above), which is all the kernel indexes.
+        unsafe {
+            gather_avx2(
+                grid,
+                faces,
+                &positions[..n],
+                &mut velocities[..n],
+                flip_ratio,
+            )
+        };
+        n
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (positions, velocities, flip_ratio);
+        0
+    }
+}
+
+/// One velocity component for eight particles: `(known, value, change)` as the portable
+/// `gather_faces` sums them, from the stencil at grid coordinates `(fx, fy)`.
+///
+/// # Safety
+/// The CPU must have AVX2, and `faces` must point at one three-float record for each of the
+/// grid's `nx × ny` cells.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn component(
+    faces: *const f32,
+    fx: std::arch::x86_64::__m256,
+    fy: std::arch::x86_64::__m256,
+    nx: i32,
+    ny: i32,
+) -> [std::arch::x86_64::__m256; 3] {
+    use std::arch::x86_64::*;
+    let (c, w) = bilinear8(fx, fy, nx, ny);
+    let three = _mm256_set1_epi32(3);
+    let record =
+        |offset: i32| _mm256_mullo_epi32(_mm256_add_epi32(c, _mm256_set1_epi32(offset)), three);
+    let corners = [record(0), record(1), record(nx), record(nx + 1)];
+    let mut sums = [_mm256_setzero_ps(); 3];
+    for (k, &at) in corners.iter().enumerate() {
+        for (field, sum) in sums.iter_mut().enumerate() {
+            let index = _mm256_add_epi32(at, _mm256_set1_epi32(field as i32));
+            // SAFETY: `c + nx + 1 ≤ (nx − 1) + (ny − 1)·nx < nx·ny` by the clamps, so every
+            // record index is inside `faces` (the caller's contract).
+            let f = unsafe { _mm256_i32gather_ps::<4>(faces, index) };
+            *sum = _mm256_add_ps(*sum, _mm256_mul_ps(w[k], f));
+        }
+    }
+    sums
+}
+
+/// The kernel: the portable `gather_flip` for eight particles a time.
+///
+/// # Safety
+/// The CPU must have AVX2, and both face arrays must hold a record for each of the grid's cells.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gather_avx2(
+    grid: &MacGrid,
+    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    positions: &[Vec2],
+    velocities: &mut [Vec2],
+    flip_ratio: f32,
+) {
+    use std::arch::x86_64::*;
+    let (nx, ny) = (grid.nx as i32, grid.ny as i32);
+    let (uf, vf) = (
+        u_faces.as_ptr() as *const f32,
+        v_faces.as_ptr() as *const f32,
+    );
+    let inv = _mm256_set1_ps(grid.inv_cell_size);
+    let half = _mm256_set1_ps(0.5);
+    let zero = _mm256_setzero_ps();
+    let (keep, take) = (_mm256_set1_ps(1.0 - flip_ratio), _mm256_set1_ps(flip_ratio));
+    let blend = |vel: __m256, [known, value, delta]: [__m256; 3]| {
+        let pic = _mm256_div_ps(value, known);
+        let change = _mm256_div_ps(delta, known);
+        let new = _mm256_add_ps(
+            _mm256_mul_ps(keep, pic),
+            _mm256_mul_ps(take, _mm256_add_ps(vel, change)),
+        );
+        // Where no face around the particle is known, it keeps its own velocity.
+        _mm256_blendv_ps(vel, new, _mm256_cmp_ps::<_CMP_GT_OQ>(known, zero))
+    };
+    for (p8, v8) in positions
+        .chunks_exact(8)
+        .zip(velocities.chunks_exact_mut(8))
+    {
+        let (gx, gy) = load8(p8, inv);
+        let (mut u, mut v) = ([0.0f32; 8], [0.0f32; 8]);
+        for k in 0..8 {
+            (u[k], v[k]) = (v8[k].x, v8[k].y);
+        }
+        // SAFETY: AVX2 and the face arrays' size are this function's own contract; the loads
+        // and stores are of eight floats from and to local arrays of eight.
+        unsafe {
+            let su = component(uf, gx, _mm256_sub_ps(gy, half), nx, ny);
+            let sv = component(vf, _mm256_sub_ps(gx, half), gy, nx, ny);
+            let nu = blend(_mm256_loadu_ps(u.as_ptr()), su);
+            let nv = blend(_mm256_loadu_ps(v.as_ptr()), sv);
+            _mm256_storeu_ps(u.as_mut_ptr(), nu);
+            _mm256_storeu_ps(v.as_mut_ptr(), nv);
+        }
+        for k in 0..8 {
+            v8[k] = Vec2::new(u[k], v[k]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::stencils;
+    use super::super::to_particles::gather_flip_portable;
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn avx2_gather_matches_the_portable_loop_bit_for_bit() {
+        let grid = MacGrid::new(181, 101, 0.03);
+        let mut rng = StdRng::seed_from_u64(7);
+        let n = grid.nx * grid.ny;
+        // Faces: a third unknown, the rest random values and changes; some zeros of both signs.
+        let record = |rng: &mut StdRng| match rng.random_range(0..6) {
+            0 | 1 => [0.0, 0.0, 0.0],
+            2 => [1.0, -0.0, 0.0],
+            _ => [
+                1.0,
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-0.5..0.5),
+            ],
+        };
+        let u_faces: Vec<[f32; 3]> = (0..n).map(|_| record(&mut rng)).collect();
+        let v_faces: Vec<[f32; 3]> = (0..n).map(|_| record(&mut rng)).collect();
+        // Particles inside the tank, on its walls and on exact cell boundaries.
+        let size = Vec2::new(grid.nx as f32, grid.ny as f32) * grid.cell_size;
+        let mut positions: Vec<Vec2> = (0..20_003)
+            .map(|_| Vec2::new(rng.random_range(0.0..size.x), rng.random_range(0.0..size.y)))
+            .collect();
+        positions.extend([Vec2::ZERO, size, Vec2::new(0.03 * 7.0, 0.03 * 9.5)]);
+        let start: Vec<Vec2> = positions
+            .iter()
+            .map(|_| Vec2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)))
+            .collect();
+        for flip_ratio in [0.0, 0.9, 1.0] {
+            let mut fast = start.clone();
+            let done = gather(
+                &grid,
+                (&u_faces, &v_faces),
+                &positions,
+                &mut fast,
+                flip_ratio,
+            );
+            gather_flip_portable(
+                &grid,
+                (&u_faces, &v_faces),
+                &positions[done..],
+                &mut fast[done..],
+                flip_ratio,
+            );
+            let mut slow = start.clone();
+            gather_flip_portable(
+                &grid,
+                (&u_faces, &v_faces),
+                &positions,
+                &mut slow,
+                flip_ratio,
+            );
+            let bits = |v: &[Vec2]| -> Vec<[u32; 2]> {
+                v.iter().map(|v| [v.x.to_bits(), v.y.to_bits()]).collect()
+            };
+            assert_eq!(bits(&fast), bits(&slow), "flip ratio {flip_ratio}");
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                assert_eq!(done, positions.len() / 8 * 8, "the AVX2 kernel ran");
+            }
+        }
+    }
+
+    #[test]
+    fn avx2_splat_stencils_match_the_portable_ones_bit_for_bit() {
+        let grid = MacGrid::new(181, 101, 0.03);
+        let mut rng = StdRng::seed_from_u64(11);
+        let size = Vec2::new(grid.nx as f32, grid.ny as f32) * grid.cell_size;
+        let mut positions: Vec<Vec2> = (0..10_005)
+            .map(|_| Vec2::new(rng.random_range(0.0..size.x), rng.random_range(0.0..size.y)))
+            .collect();
+        // Walls, corners and exact cell boundaries.
+        positions.extend([
+            Vec2::ZERO,
+            size,
+            Vec2::new(0.03 * 7.0, 0.03 * 9.5),
+            Vec2::new(0.015, 0.015),
+        ]);
+        let mut seen = Vec::new();
+        let done = for_each_stencil(&grid, &positions, |k, s| seen.push((k, *s)));
+        assert_eq!(seen.len(), done);
+        for (k, s) in seen {
+            assert_eq!(
+                s,
+                stencils(&grid, positions[k]),
+                "particle {k} at {}",
+                positions[k]
+            );
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            assert_eq!(done, positions.len() / 8 * 8, "the AVX2 kernel ran");
+        }
+    }
+}
