@@ -23,9 +23,14 @@
 //!   prolongation gather per output cell. Only levels big enough to pay for the hand-off run on
 //!   the executor.
 
+mod smooth;
+mod transfers;
+
 use super::PressureSystem;
 use crate::sim::CellType;
-use crate::sim::parallel::{Executor, Job};
+use crate::sim::parallel::Executor;
+use smooth::{residual, sweep};
+use transfers::{prolong, restrict, stencil};
 
 /// Pre- and post-smoothing sweeps (each a red and a black half-sweep) per level.
 const SMOOTHING: usize = 2;
@@ -250,166 +255,6 @@ impl Multigrid {
             sweep(level, false, exec);
             sweep(level, true, exec);
         }
-    }
-}
-
-/// A level's `x`, written at disjoint cells by several jobs at once.
-#[derive(Clone, Copy)]
-struct SharedX {
-    ptr: *mut f32,
-    len: usize,
-}
-
-// SAFETY: jobs share a `SharedX` only within one half-sweep, where each writes its own cells of
-// one colour and reads only cells of the other colour (see `sweep`): no location is written by
-// two jobs, or written by one while another reads it.
-unsafe impl Send for SharedX {}
-unsafe impl Sync for SharedX {}
-
-impl SharedX {
-    /// The start of `x` (a method, so closures capture the whole `SharedX`, not the bare
-    /// pointer).
-    fn ptr(self) -> *mut f32 {
-        self.ptr
-    }
-}
-
-/// One Gauss–Seidel half-sweep over the red (or black) cells, in place.
-///
-/// A cell's update reads only its four neighbours, which are of the other colour (or outside the
-/// fluid, where `x` stays zero), so the cells of one colour can be updated in any order or all
-/// at once with the same result. Big colours are cut into [`PIECES`] runs that the executor runs
-/// concurrently, each writing straight into `x`.
-fn sweep(level: &mut Level, red: bool, exec: &impl Executor) {
-    let Level {
-        nx,
-        inv_diag,
-        red: reds,
-        black,
-        x,
-        b,
-        ..
-    } = level;
-    let cells: &[u32] = if red { reds } else { black };
-    let nx = *nx;
-    if cells.len() < PARALLEL_CELLS || exec.threads() == 1 {
-        for &c in cells {
-            let c = c as usize;
-            x[c] = (b[c] + x[c - 1] + x[c + 1] + x[c - nx] + x[c + nx]) * inv_diag[c];
-        }
-        return;
-    }
-    // Every cell is inside the level's solid ring, so all four neighbours are in bounds; the
-    // cells are in row order, so checking each run's ends checks them all.
-    let len = x.len();
-    let shared = SharedX {
-        ptr: x.as_mut_ptr(),
-        len,
-    };
-    let (b, inv_diag) = (&b[..], &inv_diag[..]);
-    let per = cells.len().div_ceil(PIECES);
-    let jobs: Vec<Job> = cells
-        .chunks(per)
-        .map(|piece| {
-            let (first, last) = (piece[0] as usize, piece[piece.len() - 1] as usize);
-            assert!(first >= nx && last + nx < shared.len && first <= last);
-            Box::new(move || {
-                let p = shared.ptr();
-                for &c in piece {
-                    let c = c as usize;
-                    // SAFETY: `nx <= c < len − nx` (checked above for the run's ends, and the
-                    // run is sorted), so every offset is inside `x`. This job alone writes `c`
-                    // in this half-sweep, and no job writes the neighbours it reads (they are of
-                    // the other colour or outside the fluid), so nothing races.
-                    // (The sum runs in the serial loop's order, for bit-identical results.)
-                    unsafe {
-                        let sum = b[c]
-                            + p.add(c - 1).read()
-                            + p.add(c + 1).read()
-                            + p.add(c - nx).read()
-                            + p.add(c + nx).read();
-                        p.add(c).write(sum * inv_diag[c]);
-                    }
-                }
-            }) as Job
-        })
-        .collect();
-    exec.run(jobs);
-}
-
-/// `r ← b − A·x` over the fluid cells (zero elsewhere).
-fn residual(level: &mut Level, _exec: &impl Executor) {
-    let nx = level.nx;
-    let Level {
-        cells,
-        diag,
-        x,
-        b,
-        r,
-        ..
-    } = level;
-    for &c in cells.iter() {
-        let c = c as usize;
-        r[c] = b[c] - (diag[c] * x[c] - (x[c - 1] + x[c + 1] + x[c - nx] + x[c + nx]));
-    }
-}
-
-/// The bilinear weights of fine index `i` on its parent and on the coarse neighbour on its side.
-#[inline]
-fn side(i: usize) -> (usize, usize) {
-    let p = parent(i);
-    // Even fine cells lie in the low half of their parent, odd ones in the high half.
-    if i.is_multiple_of(2) {
-        (p, p - 1)
-    } else {
-        (p, p + 1)
-    }
-}
-
-/// The four coarse cells fine cell `(i, j)` interpolates from, with weights 9/16, 3/16, 3/16, 1/16.
-///
-/// A solid coarse neighbour has no value (a wall is a zero-flux, not a zero-pressure, boundary),
-/// so its weight goes to the parent instead: the correction is extended flat into the wall
-/// rather than pulled to zero there, which would act like a free surface. Air neighbours keep
-/// their weight (pressure zero).
-#[inline(always)]
-fn stencil(i: usize, j: usize, coarse: &Level) -> [usize; 4] {
-    let cnx = coarse.nx;
-    let ((pi, si), (pj, sj)) = (side(i), side(j));
-    let solid = |ci: usize, cj: usize| coarse.kind[ci + cj * cnx] == SOLID;
-    let sx = if solid(si, pj) { pi } else { si };
-    let sy = if solid(pi, sj) { pj } else { sj };
-    let (dx, dy) = if solid(sx, sy) { (pi, pj) } else { (sx, sy) };
-    [pi + pj * cnx, sx + pj * cnx, pi + sy * cnx, dx + dy * cnx]
-}
-
-const WEIGHTS: [f32; 4] = [0.5625, 0.1875, 0.1875, 0.0625];
-
-/// `b_coarse ← Pᵀ·r_fine` over the coarse fluid cells.
-fn restrict(fine: &Level, coarse: &mut Level) {
-    coarse.b.fill(0.0);
-    for (&c, at) in fine.cells.iter().zip(&fine.links) {
-        let v = fine.r[c as usize];
-        for (&k, w) in at.iter().zip(WEIGHTS) {
-            coarse.b[k as usize] += w * v;
-        }
-    }
-    for (b, &k) in coarse.b.iter_mut().zip(&coarse.kind) {
-        if k != FLUID {
-            *b = 0.0;
-        }
-    }
-}
-
-/// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid).
-fn prolong(coarse: &Level, fine: &mut Level, _exec: &impl Executor) {
-    let xc = &coarse.x;
-    for (&c, at) in fine.cells.iter().zip(&fine.links) {
-        let at = at.map(|k| k as usize);
-        fine.x[c as usize] += WEIGHTS[0] * xc[at[0]]
-            + WEIGHTS[1] * xc[at[1]]
-            + WEIGHTS[2] * xc[at[2]]
-            + WEIGHTS[3] * xc[at[3]];
     }
 }
 
