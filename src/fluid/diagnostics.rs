@@ -54,7 +54,7 @@ fn diagnose(
     d.solver_residual = plan.last.residual;
     d.div_max = plan.last.div_max;
     d.div_rms = plan.last.div_rms;
-    d.substeps = plan.count;
+    d.substeps = plan.clock.taken;
     d.leaks = plan.leaks.total();
     d.tunnelled = plan.leaks.tunnelled;
     d.non_finite = plan.non_finite;

@@ -43,7 +43,7 @@ pub enum FluidSystems {
     ApplyInput,
     /// Settings → solver parameters, gravity tilt, sub-step plan.
     Prepare,
-    /// Runs [`FluidSubstep`] as many times as the plan says.
+    /// Runs [`FluidSubstep`] until the step is covered (each sub-step plans the rest).
     Step,
     /// Measures the step into [`FluidDiagnostics`].
     Diagnose,
@@ -52,6 +52,8 @@ pub enum FluidSystems {
 /// The stages of one sub-step, in order.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum FluidSubstepSystems {
+    /// Plan the rest of the step from the velocities now, and start this sub-step.
+    Plan,
     /// Advection and gravity.
     Integrate,
     /// Reorder particles into cell order (and build the neighbour hash).
@@ -72,7 +74,7 @@ pub enum FluidSubstepSystems {
     Cull,
 }
 
-/// Schedule of one sub-step; [`FluidSystems::Step`] runs it `n` times per fixed step.
+/// Schedule of one sub-step; [`FluidSystems::Step`] runs it until the fixed step is covered.
 #[derive(ScheduleLabel, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct FluidSubstep;
 
@@ -124,6 +126,7 @@ impl Plugin for FluidPlugin {
             .configure_sets(
                 FluidSubstep,
                 (
+                    FluidSubstepSystems::Plan,
                     FluidSubstepSystems::Integrate,
                     FluidSubstepSystems::Sort,
                     FluidSubstepSystems::Separate,

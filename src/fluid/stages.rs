@@ -16,10 +16,11 @@ use std::time::Instant;
 pub(super) fn plugin(app: &mut App) {
     app.add_systems(
         FixedUpdate,
-        (start_step, cull_non_finite, prepare_params, plan_substeps)
+        (start_step, cull_non_finite, prepare_params, start_clock)
             .chain()
             .in_set(FluidSystems::Prepare),
     )
+    .add_systems(FluidSubstep, plan_substep.in_set(FluidSubstepSystems::Plan))
     .add_systems(
         FluidSubstep,
         cull_non_finite.in_set(FluidSubstepSystems::Cull),
@@ -48,12 +49,10 @@ pub struct ActiveParams(pub FluidParams);
 /// This step's sub-steps, and what they measured so far.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct SubstepPlan {
-    /// Sub-steps this fixed step.
-    pub count: u32,
-    /// The sub-step running now, from 0.
-    pub index: u32,
-    /// Length of each, s.
-    pub dt: f32,
+    /// How far the step has got through its sub-steps (re-planned at the start of each).
+    pub clock: step::SubstepClock,
+    /// The sub-step running now.
+    pub current: step::Substep,
     /// Stage times, summed over the sub-steps, ms.
     pub times: StageTimes,
     /// Pressure iterations, summed.
@@ -179,27 +178,31 @@ fn prepare_params(
     active.0 = params;
 }
 
-fn plan_substeps(
+/// Starts the step's sub-step clock; [`plan_substep`] plans each sub-step as it comes.
+fn start_clock(time: Res<Time<Fixed>>, mut plan: ResMut<SubstepPlan>) {
+    plan.clock = step::SubstepClock::new(time.timestep().as_secs_f32());
+}
+
+/// Plans the rest of the step from the velocities now (the CFL rule and the obstacles), and
+/// starts the next sub-step.
+fn plan_substep(
     mut particles: ParticleQuery,
     obstacles: Query<&ObstacleBody>,
     grid: Res<FluidGrid>,
     active: Res<ActiveParams>,
-    time: Res<Time<Fixed>>,
     mut plan: ResMut<SubstepPlan>,
 ) {
-    let dt = time.timestep().as_secs_f32();
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
-    let count = particle_slices(&mut particles, |pos, v, _| {
-        step::plan_substeps(&grid.0, pos, v, &solids, &active.0, dt)
+    let remaining = plan.clock.remaining;
+    let want = particle_slices(&mut particles, |pos, v, _| {
+        step::plan_substeps(&grid.0, pos, v, &solids, &active.0, remaining)
     });
-    plan.count = count;
-    plan.dt = dt / count as f32;
+    plan.current = plan.clock.start(want, active.0.max_substeps);
 }
 
+/// Runs [`FluidSubstep`] until the step's time is covered.
 fn run_substeps(world: &mut World) {
-    let count = world.resource::<SubstepPlan>().count;
-    for k in 0..count {
-        world.resource_mut::<SubstepPlan>().index = k;
+    while !world.resource::<SubstepPlan>().clock.done() {
         world.run_schedule(FluidSubstep);
     }
 }
@@ -238,7 +241,7 @@ fn integrate(
 ) {
     let t = Instant::now();
     let mut solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
-    let dt = plan.dt;
+    let dt = plan.current.dt;
     particle_slices(&mut particles, |p, v, _| {
         step::integrate(
             &mut grid.0,
@@ -262,7 +265,7 @@ fn sort(
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
 ) {
-    if !step::sorts_in_substep(&active.0, plan.dt, plan.index, plan.count) {
+    if !step::sorts_in_substep(&active.0, &plan.current) {
         return;
     }
     let t = Instant::now();
@@ -278,12 +281,7 @@ fn separate(
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
 ) {
-    let passes = step::separation_passes(
-        active.0.separation_iterations,
-        plan.dt,
-        plan.index,
-        plan.count,
-    );
+    let passes = plan.current.separation_passes(&active.0);
     if passes == 0 {
         return;
     }
@@ -303,7 +301,7 @@ fn collide(
 ) {
     let t = Instant::now();
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
-    let dt = plan.dt;
+    let dt = plan.current.dt;
     let leaks = particle_slices(&mut particles, |p, v, _| {
         step::collide(&mut grid.0, p, v, &solids, &active.0, dt, &TaskPoolExecutor)
     });
@@ -338,7 +336,7 @@ fn density(
 
 fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: ResMut<SubstepPlan>) {
     let t = Instant::now();
-    let stats = step::project(&mut grid.0, &active.0, plan.dt, &TaskPoolExecutor);
+    let stats = step::project(&mut grid.0, &active.0, plan.current.dt, &TaskPoolExecutor);
     plan.iterations += stats.iterations;
     plan.last = stats;
     plan.times.project += elapsed_ms(t);

@@ -30,17 +30,20 @@ pub fn substeps(max_speed: f32, dt: f32, cell_size: f32, max_cfl: f32, max_subst
 /// side it came from, with a margin for the velocity changing within the step.
 pub const OBSTACLE_TRAVEL: f32 = 0.6;
 
-/// Sub-steps so that nothing closes on an obstacle by more than [`OBSTACLE_TRAVEL`] of its
-/// radius in one: the obstacle itself, and every particle close enough to reach it this step,
-/// at its speed of approach (one pass over the particles, a distance test per obstacle).
+/// Sub-steps so that nothing moves by more than [`OBSTACLE_TRAVEL`] of an obstacle's radius
+/// relative to it in one: the obstacle itself, and every particle whose straight path this step
+/// enters the disk, at its whole relative speed (one pass over the particles, a closest-approach
+/// test per obstacle).
 /// `fastest` is the largest particle speed, m/s, which bounds how far away a particle can start
-/// and still reach an obstacle.
+/// and still reach an obstacle; `margin`, m, is how far separation and collisions may push a
+/// particle off its straight path within the step (the sandbox passes a particle diameter).
 pub fn obstacle_substeps(
     obstacles: &[Obstacle],
     positions: &[Vec2],
     velocities: &[Vec2],
     fastest: f32,
     dt: f32,
+    margin: f32,
     max_substeps: u32,
 ) -> u32 {
     let mut worst = 0.0f32;
@@ -53,12 +56,23 @@ pub fn obstacle_substeps(
             let d = *p - o.position;
             let d2 = d.length_squared();
             if d2 < reach2 && d2 > 0.0 {
-                // Only the speed of approach matters, and only from particles that can get
-                // into the disk this step: water sliding past or falling behind cannot cross it.
-                let dist = d2.sqrt();
-                let approach = -(*v - o.velocity).dot(d) / dist;
-                if dist - o.radius < approach * dt {
-                    relative = relative.max(approach);
+                // Only particles whose straight path this step (relative to the disk) comes
+                // within `margin` of it can cross it, and for them the whole relative speed
+                // counts, not only its radial part: a particle grazing the rim at speed cuts
+                // through a sliver of the disk and out again between two collision passes. A
+                // 600 s sweep at 20 m/s showed it, at a radial approach far under the limit,
+                // for a particle whose path missed the disk by 0.2 mm until separation pushed
+                // it 19 mm closer.
+                let rel = *v - o.velocity;
+                let rr = rel.length_squared();
+                let t = if rr > 0.0 {
+                    (-d.dot(rel) / rr).clamp(0.0, dt)
+                } else {
+                    0.0
+                };
+                let near = o.radius + margin;
+                if (d + rel * t).length_squared() < near * near {
+                    relative = relative.max(rr.sqrt());
                 }
             }
         }
@@ -83,22 +97,63 @@ mod tests {
         };
         let dt = 1.0 / 60.0;
         // 4 m/s over 1/60 s is 0.067 m, under 0.6 of 0.15 m: one step.
-        assert_eq!(obstacle_substeps(&[slow], &[], &[], 0.0, dt, 10), 1);
+        assert_eq!(obstacle_substeps(&[slow], &[], &[], 0.0, dt, 0.02, 10), 1);
         // 20 m/s is 0.33 m a step, 3.7 times 0.09 m: four sub-steps.
         let fast = Obstacle {
             velocity: Vec2::new(0.0, -20.0),
             ..slow
         };
-        assert_eq!(obstacle_substeps(&[slow, fast], &[], &[], 0.0, dt, 10), 4);
-        assert_eq!(obstacle_substeps(&[fast], &[], &[], 0.0, dt, 2), 2);
-        assert_eq!(obstacle_substeps(&[], &[], &[], 0.0, dt, 10), 1);
+        assert_eq!(
+            obstacle_substeps(&[slow, fast], &[], &[], 0.0, dt, 0.02, 10),
+            4
+        );
+        assert_eq!(obstacle_substeps(&[fast], &[], &[], 0.0, dt, 0.02, 2), 2);
+        assert_eq!(obstacle_substeps(&[], &[], &[], 0.0, dt, 0.02, 10), 1);
         // A particle flying at the slow disk at 10 m/s closes at 14 m/s, 0.23 m a step: three
         // sub-steps; the same particle far away changes nothing.
         let near = [Vec2::new(1.2, 1.0)];
         let far = [Vec2::new(5.0, 5.0)];
         let v = [Vec2::new(-10.0, 0.0)];
-        assert_eq!(obstacle_substeps(&[slow], &near, &v, 10.0, dt, 10), 3);
-        assert_eq!(obstacle_substeps(&[slow], &far, &v, 10.0, dt, 10), 1);
+        assert_eq!(obstacle_substeps(&[slow], &near, &v, 10.0, dt, 0.02, 10), 3);
+        assert_eq!(obstacle_substeps(&[slow], &far, &v, 10.0, dt, 0.02, 10), 1);
+    }
+
+    #[test]
+    fn water_grazing_the_rim_fast_splits_the_step_and_water_passing_clear_does_not() {
+        let still = Obstacle::at_rest(Vec2::ONE, 0.15);
+        let dt = 1.0 / 60.0;
+        // 20 m/s along a chord 0.14 m below the centre: no radial approach to speak of, but
+        // 0.33 m a step through a 0.11 m sliver of the disk. 0.33 / 0.09: four sub-steps.
+        let graze = [Vec2::new(1.3, 0.86)];
+        let v = [Vec2::new(-20.0, 0.0)];
+        assert_eq!(
+            obstacle_substeps(&[still], &graze, &v, 20.0, dt, 0.02, 10),
+            4
+        );
+        // The same stream 0.2 m below the centre never touches the disk.
+        let clear = [Vec2::new(1.3, 0.8)];
+        assert_eq!(
+            obstacle_substeps(&[still], &clear, &v, 20.0, dt, 0.02, 10),
+            1
+        );
+        // A path missing the rim by 2 mm counts within the margin (separation may push the
+        // particle that far), not without it.
+        let near_miss = [Vec2::new(1.3, 0.848)];
+        assert_eq!(
+            obstacle_substeps(&[still], &near_miss, &v, 20.0, dt, 0.02, 10),
+            4
+        );
+        assert_eq!(
+            obstacle_substeps(&[still], &near_miss, &v, 20.0, dt, 0.0, 10),
+            1
+        );
+        // Moving away from the disk: nothing to cross.
+        let away = [Vec2::new(1.3, 0.86)];
+        let out = [Vec2::new(20.0, 0.0)];
+        assert_eq!(
+            obstacle_substeps(&[still], &away, &out, 20.0, dt, 0.02, 10),
+            1
+        );
     }
 
     #[test]

@@ -78,7 +78,8 @@ impl Simulation {
         }
     }
 
-    /// Advances by `dt` seconds, in as many sub-steps as the CFL rule asks.
+    /// Advances by `dt` seconds, in as many sub-steps as the CFL rule asks (asked again at the
+    /// start of every sub-step, [`step::SubstepClock`]).
     pub fn step(&mut self, dt: f32) -> &StepDiagnostics {
         let start = Instant::now();
         // What arrived between steps (an edit, a user's NaN) is checked before anything reads it.
@@ -86,27 +87,30 @@ impl Simulation {
             step::cull(&mut self.positions, &mut self.velocities, &mut self.affine);
         let gravity = self.gravity();
         self.params.gravity = gravity;
-        let n = step::plan_substeps(
-            &self.state,
-            &self.positions,
-            &self.velocities,
-            &self.obstacles,
-            &self.params,
-            dt,
-        );
-        let sub_dt = dt / n as f32;
         let mut times = StageTimes::default();
         let mut iterations = 0;
         let mut last = ProjectionStats::default();
         let mut leaks = LeakCount::default();
-        for k in 0..n {
-            let (stats, found) = self.substep(sub_dt, k, n, &mut times);
+        let mut clock = step::SubstepClock::new(dt);
+        while !clock.done() {
+            // Planned again from the velocities the last sub-step left, for the rest of the step.
+            let want = step::plan_substeps(
+                &self.state,
+                &self.positions,
+                &self.velocities,
+                &self.obstacles,
+                &self.params,
+                clock.remaining,
+            );
+            let sub = clock.start(want, self.params.max_substeps);
+            let (stats, found) = self.substep(&sub, &mut times);
             last = stats;
             leaks += found;
             iterations += last.iterations;
             // What the sub-step produced is checked before anything reads it.
             non_finite += step::cull(&mut self.positions, &mut self.velocities, &mut self.affine);
         }
+        let n = clock.taken;
         self.time += dt as f64;
         self.steps += 1;
         let t = Instant::now();
@@ -126,14 +130,13 @@ impl Simulation {
         &self.diagnostics
     }
 
-    /// The seven stages once, as sub-step `k` of `n`.
+    /// The seven stages once, for sub-step `sub`.
     fn substep(
         &mut self,
-        dt: f32,
-        k: u32,
-        n: u32,
+        sub: &step::Substep,
         times: &mut StageTimes,
     ) -> (ProjectionStats, LeakCount) {
+        let dt = sub.dt;
         let params = &self.params;
         let state = &mut self.state;
         let (pos, vel, aff) = (
@@ -145,12 +148,12 @@ impl Simulation {
         step::integrate(state, pos, vel, &mut self.obstacles, params, dt, &Serial);
         times.integrate += elapsed_ms(t);
         let t = Instant::now();
-        if step::sorts_in_substep(params, dt, k, n) {
+        if step::sorts_in_substep(params, sub) {
             step::sort(state, pos, vel, aff, params);
         }
         times.sort += elapsed_ms(t);
         let t = Instant::now();
-        let passes = step::separation_passes(params.separation_iterations, dt, k, n);
+        let passes = sub.separation_passes(params);
         step::separate(state, pos, params, passes, &Serial);
         times.separate += elapsed_ms(t);
         let t = Instant::now();

@@ -98,8 +98,10 @@ pub fn plan_substeps(
         .fold(0.0f32, f32::max);
     let speed = fastest.max(solids) + params.gravity.length() * dt;
     let (h, max) = (state.grid.cell_size, params.max_substeps);
+    // Separation and collisions may push a particle about a diameter off its straight path.
+    let margin = 2.0 * state.particle_radius;
     cfl::substeps(speed, dt, h, params.max_cfl, max).max(cfl::obstacle_substeps(
-        obstacles, positions, velocities, fastest, dt, max,
+        obstacles, positions, velocities, fastest, dt, margin, max,
     ))
 }
 
@@ -178,31 +180,109 @@ pub fn sort(
 /// runs its passes once a 60 Hz frame.
 pub const SEPARATION_PERIOD: f32 = 1.0 / 60.0;
 
-/// Separation passes that sub-step `k` of `n` (each `sub_dt` long) runs.
+/// Separation passes that the sub-step covering `from..to` seconds of its step runs.
 ///
 /// [`FluidParams::separation_iterations`] is a rate: passes per [`SEPARATION_PERIOD`] of
 /// simulated time, not per sub-step. Clumping grows with simulated time, so a step that the CFL
 /// rule cuts in three needs no more separation than one, and a 1/10 s step needs six times the
-/// passes of a 1/60 s one. The step's passes (rounded up) are spread over its sub-steps, front
-/// first: 2 passes over 3 sub-steps run as 1, 1, 0. Running the full count every sub-step made
+/// passes of a 1/60 s one. The passes owed by time `t` are `⌈iterations · t / period⌉` (at
+/// least one once any time has passed); each sub-step runs what came due in it, so 2 passes
+/// over a step in three sub-steps run as 1, 1, 0. Running the full count every sub-step made
 /// separation the largest stage at res 200, where the tank needs about 2.6 sub-steps a step.
-pub fn separation_passes(iterations: u32, sub_dt: f32, k: u32, n: u32) -> u32 {
-    let n = n.max(1);
-    if iterations == 0 {
-        return 0;
-    }
-    // The small allowance keeps 2 × (1/60) / (1/60) at 2 despite rounding.
-    let owed = iterations as f32 * sub_dt * n as f32 / SEPARATION_PERIOD;
-    let total = ((owed - 1e-3).ceil().max(1.0) as u64).min(u32::MAX as u64) as u32;
-    total / n + u32::from(k < total % n)
+pub fn separation_passes(iterations: u32, from: f32, to: f32) -> u32 {
+    let owed = |t: f32| {
+        if t <= 0.0 || iterations == 0 {
+            return 0;
+        }
+        // The small allowance keeps 2 × (1/60) / (1/60) at 2 despite rounding.
+        let passes = iterations as f32 * t / SEPARATION_PERIOD - 1e-3;
+        (passes.ceil().max(1.0) as u64).min(u32::MAX as u64) as u32
+    };
+    owed(to).saturating_sub(owed(from))
 }
 
-/// Whether sub-step `k` of `n` sorts the particles: the first one always (the order decays as the
-/// particles move, and every later stage reads them in it), and every one that separates (whose
-/// neighbour hash the sort builds).
-pub fn sorts_in_substep(params: &FluidParams, sub_dt: f32, k: u32, n: u32) -> bool {
-    k == 0
-        || (params.collisions && separation_passes(params.separation_iterations, sub_dt, k, n) > 0)
+/// Whether a sub-step sorts the particles: the first of each step always (the order decays as
+/// the particles move, and every later stage reads them in it), and every one that separates
+/// (whose neighbour hash the sort builds).
+pub fn sorts_in_substep(params: &FluidParams, sub: &Substep) -> bool {
+    sub.index == 0 || (params.collisions && sub.separation_passes(params) > 0)
+}
+
+/// How far a step has got through its sub-steps.
+///
+/// The sub-steps are planned again at the start of each one, from the velocities then, for what
+/// is left of the step: a particle that the last sub-step's pressure flung towards an obstacle
+/// must not cross it in the next (a 600 s sweep at 20 m/s showed two that did when the whole
+/// step was planned from its start). The count only ever grows within a step, up to
+/// [`FluidParams::max_substeps`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SubstepClock {
+    /// Time left in the step, s.
+    pub remaining: f32,
+    /// Time already covered, s.
+    pub elapsed: f32,
+    /// Sub-steps started.
+    pub taken: u32,
+    /// Sub-steps still planned after the current one.
+    pub left: u32,
+}
+
+/// One sub-step of a step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Substep {
+    /// Its place in the step, from 0.
+    pub index: u32,
+    /// Its length, s.
+    pub dt: f32,
+    /// Where it starts and ends within the step, s.
+    pub from: f32,
+    /// See `from`.
+    pub to: f32,
+}
+
+impl Substep {
+    /// Separation passes due in this sub-step ([`separation_passes`]).
+    pub fn separation_passes(&self, params: &FluidParams) -> u32 {
+        separation_passes(params.separation_iterations, self.from, self.to)
+    }
+}
+
+impl SubstepClock {
+    /// A step of `dt` seconds, nothing taken yet.
+    pub fn new(dt: f32) -> Self {
+        Self {
+            remaining: dt.max(0.0),
+            ..Default::default()
+        }
+    }
+
+    /// Whether the step is covered.
+    pub fn done(&self) -> bool {
+        self.taken > 0 && (self.left == 0 || self.remaining <= 0.0)
+    }
+
+    /// Starts the next sub-step, given how many equal sub-steps the plan now wants for the rest
+    /// of the step; never fewer than were planned, never more than `max_substeps` in the step.
+    pub fn start(&mut self, want: u32, max_substeps: u32) -> Substep {
+        let cap = max_substeps.max(1).saturating_sub(self.taken).max(1);
+        let n = want.max(self.left).clamp(1, cap);
+        let dt = if n == 1 {
+            self.remaining
+        } else {
+            self.remaining / n as f32
+        };
+        let sub = Substep {
+            index: self.taken,
+            dt,
+            from: self.elapsed,
+            to: self.elapsed + dt,
+        };
+        self.taken += 1;
+        self.left = n - 1;
+        self.elapsed = sub.to;
+        self.remaining = if n == 1 { 0.0 } else { self.remaining - dt };
+        sub
+    }
 }
 
 /// Stage 2: push overlapping particles apart, `passes` times (skipped when `collisions` is off;
@@ -406,52 +486,83 @@ pub fn to_particles(
 mod tests {
     use super::*;
 
+    /// The passes of each of `n` equal sub-steps of a step of `dt`.
+    fn spread(iterations: u32, dt: f32, n: u32) -> Vec<u32> {
+        let mut clock = SubstepClock::new(dt);
+        (0..n)
+            .map(|k| {
+                let sub = clock.start(n - k, 100);
+                separation_passes(iterations, sub.from, sub.to)
+            })
+            .collect()
+    }
+
     #[test]
     fn separation_budget_follows_simulated_time_not_sub_steps() {
         let frame = SEPARATION_PERIOD;
         for iterations in [0, 1, 2, 3, 7] {
             for n in 1..=10 {
-                let sub = frame / n as f32;
-                let passes: Vec<u32> = (0..n)
-                    .map(|k| separation_passes(iterations, sub, k, n))
-                    .collect();
-                // A 60 Hz step runs exactly the count, however it is cut.
+                let passes = spread(iterations, frame, n);
+                // A 60 Hz step runs exactly the count, however it is cut, at most one pass
+                // more per sub-step than an even share.
                 assert_eq!(
                     passes.iter().sum::<u32>(),
                     iterations,
                     "{iterations} over {n}"
                 );
-                // Front first, and never more than one pass apart.
-                assert!(passes.windows(2).all(|w| w[0] >= w[1]), "{passes:?}");
-                assert!(passes[0] - passes[n as usize - 1] <= 1, "{passes:?}");
+                assert!(
+                    passes.iter().all(|&p| p <= iterations.div_ceil(n)),
+                    "{passes:?}"
+                );
             }
         }
-        assert_eq!(
-            (0..3)
-                .map(|k| separation_passes(2, frame / 3.0, k, 3))
-                .collect::<Vec<_>>(),
-            [1, 1, 0]
-        );
+        assert_eq!(spread(2, frame, 3), [1, 1, 0]);
         // A 1/10 s step in 10 sub-steps owes six frames' worth: 12 passes.
-        let big: u32 = (0..10).map(|k| separation_passes(2, 0.01, k, 10)).sum();
-        assert_eq!(big, 12);
+        assert_eq!(spread(2, 0.1, 10).iter().sum::<u32>(), 12);
         // A 1/120 s step owes half a frame: one pass (rounded up, never zero).
-        assert_eq!(separation_passes(2, frame / 2.0, 0, 1), 1);
-        assert_eq!(separation_passes(1, frame / 4.0, 0, 1), 1);
+        assert_eq!(spread(2, frame / 2.0, 1), [1]);
+        assert_eq!(spread(1, frame / 4.0, 1), [1]);
     }
 
     #[test]
     fn first_sub_step_always_sorts_and_separating_ones_do() {
         let params = FluidParams::default();
-        let sub = SEPARATION_PERIOD / 3.0;
-        assert!(sorts_in_substep(&params, sub, 0, 3));
-        assert!(sorts_in_substep(&params, sub, 1, 3));
-        assert!(!sorts_in_substep(&params, sub, 2, 3));
+        let mut clock = SubstepClock::new(SEPARATION_PERIOD);
+        let subs: Vec<Substep> = (0..3).map(|k| clock.start(3 - k, 10)).collect();
+        let sorts: Vec<bool> = subs.iter().map(|s| sorts_in_substep(&params, s)).collect();
+        assert_eq!(sorts, [true, true, false]);
         let off = FluidParams {
             separation_iterations: 0,
             ..params
         };
-        assert!(sorts_in_substep(&off, sub, 0, 4));
-        assert!(!sorts_in_substep(&off, sub, 1, 4));
+        let sorts: Vec<bool> = subs.iter().map(|s| sorts_in_substep(&off, s)).collect();
+        assert_eq!(sorts, [true, false, false]);
+    }
+
+    #[test]
+    fn a_step_replanned_mid_way_covers_its_time_and_never_shrinks_its_plan() {
+        let dt = 1.0 / 60.0;
+        let mut clock = SubstepClock::new(dt);
+        // Planned as two; after the first the plan wants five for the rest; then one.
+        let mut subs = vec![clock.start(2, 10)];
+        subs.push(clock.start(5, 10));
+        while !clock.done() {
+            subs.push(clock.start(1, 10));
+        }
+        assert_eq!(subs.len(), 6);
+        assert!((subs[0].dt - dt / 2.0).abs() < 1e-9);
+        assert!(subs[1..].iter().all(|s| (s.dt - dt / 10.0).abs() < 1e-7));
+        let total: f32 = subs.iter().map(|s| s.dt).sum();
+        assert!((total - dt).abs() < 1e-7, "{total}");
+        assert!(subs.windows(2).all(|w| w[0].to == w[1].from));
+        // The cap holds: never more than max_substeps in one step.
+        let mut capped = SubstepClock::new(dt);
+        let mut n = 0;
+        while !capped.done() {
+            capped.start(50, 4);
+            n += 1;
+        }
+        assert_eq!(n, 4);
+        assert_eq!(capped.remaining, 0.0);
     }
 }
