@@ -51,6 +51,11 @@ impl CellChunks {
         }
     }
 
+    /// Run `k`'s fluid cells, and the grid index its stretch of each vector starts at.
+    fn run_of<'a>(&self, fluid_cells: &'a [u32], k: usize) -> (&'a [u32], usize) {
+        (&fluid_cells[self.cells[k]..self.cells[k + 1]], self.grid[k])
+    }
+
     fn run(&self, exec: &impl Executor, jobs: Vec<Job>) {
         if self.parallel {
             exec.run(jobs);
@@ -72,7 +77,7 @@ impl CellChunks {
             .iter_mut()
             .enumerate()
             .map(|(k, part)| {
-                let run = &fluid_cells[self.cells[k]..self.cells[k + 1]];
+                let (run, _) = self.run_of(fluid_cells, k);
                 Box::new(move || *part = run.iter().map(|&c| f(c as usize)).sum()) as Job
             })
             .collect();
@@ -217,10 +222,7 @@ pub fn solve_pcg(
                 .zip(parts.iter_mut())
                 .enumerate()
                 .map(|(k, (z, part))| {
-                    let (run, at) = (
-                        &fluid_cells[chunks.cells[k]..chunks.cells[k + 1]],
-                        chunks.grid[k],
-                    );
+                    let (run, at) = chunks.run_of(fluid_cells, k);
                     Box::new(move || {
                         let mut sz = 0.0f64;
                         for &c in run {
@@ -250,10 +252,7 @@ pub fn solve_pcg(
                 .zip(maxima.iter_mut())
                 .enumerate()
                 .map(|(k, ((p, r), max))| {
-                    let (run, at) = (
-                        &fluid_cells[chunks.cells[k]..chunks.cells[k + 1]],
-                        chunks.grid[k],
-                    );
+                    let (run, at) = chunks.run_of(fluid_cells, k);
                     Box::new(move || {
                         for &c in run {
                             let c = c as usize;
@@ -278,10 +277,7 @@ pub fn solve_pcg(
                 .into_iter()
                 .enumerate()
                 .map(|(k, s)| {
-                    let (run, at) = (
-                        &fluid_cells[chunks.cells[k]..chunks.cells[k + 1]],
-                        chunks.grid[k],
-                    );
+                    let (run, at) = chunks.run_of(fluid_cells, k);
                     Box::new(move || {
                         for &c in run {
                             let c = c as usize;
