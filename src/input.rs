@@ -157,7 +157,15 @@ fn keys(
     mut scene: ResMut<SceneSettings>,
     mut slosh: ResMut<SloshSettings>,
     mut input: ResMut<FluidInput>,
+    mut render: ResMut<crate::render::RenderSettings>,
 ) {
+    if keys.just_pressed(KeyCode::KeyL) {
+        use crate::render::Look;
+        render.look = match render.look {
+            Look::Particles => Look::Liquid,
+            Look::Liquid => Look::Particles,
+        };
+    }
     if keys.just_pressed(KeyCode::Space) {
         control.paused = !control.paused;
     }

@@ -38,11 +38,18 @@ fn main() -> ExitCode {
             }
         },
         Some(Command::RenderBench(a)) => {
-            let r =
-                flipbox::sandbox::render_bench(a.scene, a.res, a.frames, !a.paused, !a.no_pacing);
+            let r = flipbox::sandbox::render_bench(flipbox::sandbox::RenderBenchPlan {
+                scene: a.scene,
+                resolution: a.res,
+                frames: a.frames,
+                physics: !a.paused,
+                pacing: !a.no_pacing,
+                look: a.look.into(),
+            });
             println!(
-                "{} particles, {} frames in {:.2} s: {:.1} FPS; {} fixed steps ({:.1}/s, physics {}, pacing {}); adapter {}",
+                "{} particles, {:?} look, {} frames in {:.2} s: {:.1} FPS; {} fixed steps ({:.1}/s, physics {}, pacing {}); adapter {}",
                 r.particles,
+                r.look,
                 r.frames,
                 r.seconds,
                 r.fps(),
@@ -58,6 +65,7 @@ fn main() -> ExitCode {
             let look = flipbox::render::RenderSettings {
                 color_mode: cli.color.into(),
                 overlay: cli.overlay.into(),
+                look: cli.look.into(),
                 ..Default::default()
             };
             flipbox::sandbox::run(cli.scene, look, cli.screenshot, cli.frames);

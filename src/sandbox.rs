@@ -96,6 +96,25 @@ pub struct RenderReport {
     pub pacing: bool,
     /// The GPU adapter, as wgpu names it.
     pub adapter: String,
+    /// How the water was drawn.
+    pub look: crate::render::Look,
+}
+
+/// What [`render_bench`] draws, and how.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderBenchPlan {
+    /// Scene to draw.
+    pub scene: SceneKind,
+    /// Its resolution.
+    pub resolution: u32,
+    /// Frames to time after the warm-up.
+    pub frames: u32,
+    /// Whether physics runs.
+    pub physics: bool,
+    /// Whether frame pacing caps the catch-up steps.
+    pub pacing: bool,
+    /// How the water is drawn.
+    pub look: crate::render::Look,
 }
 
 impl RenderReport {
@@ -116,13 +135,15 @@ struct BenchPlan {
 /// Renders `scene` into a 1600×900 offscreen image for `frames` frames (after a warm-up), with
 /// or without physics and frame pacing, and reports the frame rate: the sandbox's drawing
 /// without a window, for GPUs on machines with no display.
-pub fn render_bench(
-    scene: SceneKind,
-    resolution: u32,
-    frames: u32,
-    physics: bool,
-    pacing: bool,
-) -> RenderReport {
+pub fn render_bench(plan: RenderBenchPlan) -> RenderReport {
+    let RenderBenchPlan {
+        scene,
+        resolution,
+        frames,
+        physics,
+        pacing,
+        look,
+    } = plan;
     use bevy::app::ScheduleRunnerPlugin;
     use bevy::camera::RenderTarget;
     use bevy::render::render_resource::TextureFormat;
@@ -132,6 +153,7 @@ pub fn render_bench(
     let sink = std::sync::Arc::new(std::sync::Mutex::new(RenderReport {
         physics,
         pacing,
+        look,
         ..default()
     }));
     let mut app = App::new();
@@ -160,6 +182,7 @@ pub fn render_bench(
     })
     .insert_resource(ReportSink(sink.clone()));
     crate::render::plugin(&mut app);
+    app.insert_resource(RenderSettings { look, ..default() });
     app.add_plugins(crate::pacing::PacingPlugin)
         .insert_resource(crate::pacing::PacingSettings {
             enabled: pacing,

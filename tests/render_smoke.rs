@@ -144,3 +144,63 @@ fn sandbox_renders_water_under_lavapipe() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Share of the frame that shows background through the water, right of the panel.
+fn holes(img: &image::RgbImage) -> f32 {
+    let (w, h) = img.dimensions();
+    flipbox::render::holes::enclosed_background_share(
+        img.as_raw(),
+        w as usize,
+        h as usize,
+        (0.22 * w as f32) as usize,
+    )
+}
+
+#[test]
+#[ignore = "needs Xvfb and a Vulkan driver (lavapipe); run with --include-ignored"]
+fn liquid_look_closes_the_holes_of_the_particle_look() {
+    let display = format!(":{}", 90 + (std::process::id() + 4) % 9);
+    let _xvfb = start_xvfb(&display);
+    let dir = std::env::temp_dir().join(format!("flipbox-liquid-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let shot = |name: &str, look: &str| {
+        let out = dir.join(name);
+        let run = Command::new(env!("CARGO_BIN_EXE_flipbox"))
+            .args(["--screenshot", out.to_str().unwrap(), "--frames", "60"])
+            .args(["--scene", "tank", "--look", look])
+            .env("DISPLAY", &display)
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .expect("run flipbox");
+        assert!(
+            run.status.success(),
+            "flipbox --look {look} failed: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        image::open(&out).expect("screenshot written").to_rgb8()
+    };
+    let particles = shot("particles.png", "particles");
+    let liquid = shot("liquid.png", "liquid");
+    let (p, l) = (holes(&particles), holes(&liquid));
+    eprintln!(
+        "background enclosed by water: particles {:.3}%, liquid {:.3}%",
+        p * 100.0,
+        l * 100.0
+    );
+    // The liquid look still draws water where the particle look does.
+    let water = |img: &image::RgbImage| share(img, |p| flipbox::render::holes::is_water(p.0));
+    assert!(
+        water(&liquid) > 0.8 * water(&particles) && water(&liquid) > 0.12,
+        "water covers {:.1}% in the liquid look, {:.1}% in the particle look",
+        water(&liquid) * 100.0,
+        water(&particles) * 100.0
+    );
+    assert!(l <= 0.0005, "liquid look: {:.3}% holes", l * 100.0);
+    assert!(
+        l <= 0.25 * p,
+        "liquid look {:.3}% against particle look {:.3}%",
+        l * 100.0,
+        p * 100.0
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -6,7 +6,7 @@ pub mod figures;
 pub mod run;
 pub mod scaling;
 
-use crate::render::{ColorMode, Overlay};
+use crate::render::{ColorMode, Look, Overlay};
 use crate::sim::{SceneKind, SloshMode};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -30,6 +30,9 @@ pub struct Cli {
     /// Grid overlay to start with (the panel can change it).
     #[arg(long, value_enum, default_value_t = OverlayArg::Off)]
     pub overlay: OverlayArg,
+    /// How to draw the water (the panel can change it).
+    #[arg(long, value_enum, default_value_t = LookArg::Particles)]
+    pub look: LookArg,
     /// What to do instead of opening the sandbox.
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -96,6 +99,24 @@ impl From<ColorArg> for ColorMode {
     }
 }
 
+/// How the water is drawn, on the command line.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LookArg {
+    /// Every particle as a soft round quad.
+    Particles,
+    /// One smooth body of water with a surface line, foam and spray.
+    Liquid,
+}
+
+impl From<LookArg> for Look {
+    fn from(a: LookArg) -> Self {
+        match a {
+            LookArg::Particles => Look::Particles,
+            LookArg::Liquid => Look::Liquid,
+        }
+    }
+}
+
 /// Grid overlay on the command line.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OverlayArg {
@@ -158,4 +179,7 @@ pub struct RenderBenchArgs {
     /// Let the fixed loop catch up as far as Bevy allows (15 steps a frame) instead of pacing it.
     #[arg(long)]
     pub no_pacing: bool,
+    /// How to draw the water.
+    #[arg(long, value_enum, default_value_t = LookArg::Particles)]
+    pub look: LookArg,
 }

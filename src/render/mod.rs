@@ -4,8 +4,11 @@
 //! Particles are drawn by [`particles`], in one draw call. The camera keeps the tank's aspect
 //! ratio beside the egui panel on any window size.
 
+pub mod holes;
+mod liquid;
 mod particles;
 
+pub use liquid::{LiquidMaterial, SplatCamera, SplatMaterial};
 pub use particles::{ParticleMaterial, water_color};
 
 use crate::fluid::{ActiveParams, FluidGrid, FluidSettings, ObstacleBody, SloshSettings};
@@ -23,6 +26,7 @@ const DISC_SIZE: u32 = 32;
 
 pub(crate) fn plugin(app: &mut App) {
     particles::plugin(app);
+    liquid::plugin(app);
     app.init_resource::<RenderSettings>()
         .init_resource::<PanelWidth>()
         .add_systems(Startup, (make_disc_image, spawn_camera, spawn_overlay))
@@ -51,6 +55,16 @@ pub enum ColorMode {
     Pressure,
 }
 
+/// How the water is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Reflect)]
+pub enum Look {
+    /// Every particle as a soft round quad.
+    #[default]
+    Particles,
+    /// One surface: the particles splatted, smoothed and cut ([`liquid`]), with foam and spray.
+    Liquid,
+}
+
 /// Grid overlay.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Reflect)]
 pub enum Overlay {
@@ -67,6 +81,8 @@ pub enum Overlay {
 #[derive(Resource, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Resource)]
 pub struct RenderSettings {
+    /// How the water is drawn. Default: particles.
+    pub look: Look,
     /// Particle colouring. Default: speed.
     pub color_mode: ColorMode,
     /// Grid overlay. Default: off.
@@ -81,6 +97,7 @@ pub struct RenderSettings {
 impl Default for RenderSettings {
     fn default() -> Self {
         Self {
+            look: Look::Particles,
             color_mode: ColorMode::Speed,
             overlay: Overlay::Off,
             sprite_scale: 2.2,
@@ -97,15 +114,19 @@ pub struct PanelWidth(pub f32);
 #[derive(Component)]
 struct GridOverlay;
 
+/// The disc's opacity at `d` radii from its centre: an opaque core and a smooth falloff over the
+/// outer 40%.
+fn disc_alpha(d: f32) -> f32 {
+    let a = ((1.0 - d) / 0.4).clamp(0.0, 1.0);
+    a * a * (3.0 - 2.0 * a)
+}
+
 fn make_disc_image(mut images: ResMut<Assets<Image>>) {
     let mut data = Vec::with_capacity((DISC_SIZE * DISC_SIZE * 4) as usize);
     let c = (DISC_SIZE as f32 - 1.0) * 0.5;
     for y in 0..DISC_SIZE {
         for x in 0..DISC_SIZE {
-            let d = Vec2::new(x as f32 - c, y as f32 - c).length() / (c + 0.5);
-            // Soft edge: opaque core, smooth falloff over the outer 40%.
-            let a = ((1.0 - d) / 0.4).clamp(0.0, 1.0);
-            let a = a * a * (3.0 - 2.0 * a);
+            let a = disc_alpha(Vec2::new(x as f32 - c, y as f32 - c).length() / (c + 0.5));
             data.extend_from_slice(&[255, 255, 255, (a * 255.0) as u8]);
         }
     }

@@ -59,7 +59,7 @@ impl Material2d for ParticleMaterial {
     }
 }
 
-fn shader_path() -> ShaderRef {
+pub(super) fn shader_path() -> ShaderRef {
     ShaderRef::Path(
         AssetPath::from_path_buf(embedded_path!("particles.wgsl")).with_source("embedded"),
     )
@@ -139,6 +139,7 @@ fn spawn_particle_quads(
         Transform::default(),
         // The quads' corners say nothing about where the particles are.
         NoFrustumCulling,
+        super::liquid::DrawnIn(super::Look::Particles),
     ));
 }
 

@@ -68,6 +68,12 @@ fn vertex(v: Vertex) -> VertexOutput {
 
 @fragment
 fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
+#ifdef SPLAT
+    // The liquid look's splat pass, blended additively: weight in alpha, weighted linear colour
+    // in rgb. quad.y is the kernel's peak weight.
+    let w = quad.y * textureSample(disc, disc_sampler, in.uv).a;
+    return vec4(in.color.rgb * w, w);
+#else
     var color = in.color * textureSample(disc, disc_sampler, in.uv);
 #ifdef TONEMAP_IN_SHADER
     color = tonemapping::tone_mapping(color, view.color_grading);
@@ -79,4 +85,5 @@ fn fragment(in: VertexOutput) -> @location(0) vec4<f32> {
     color = vec4(linear_rgb_to_oklab(color.rgb), color.a);
 #endif
     return color;
+#endif
 }

@@ -7,7 +7,7 @@ use crate::fluid::{
 };
 use crate::input::{PointerState, SpawnSettings};
 use crate::pacing::{Pacing, PacingSettings};
-use crate::render::{ColorMode, Overlay, PanelWidth, RenderSettings};
+use crate::render::{ColorMode, Look, Overlay, PanelWidth, RenderSettings};
 use crate::sim::{SceneKind, scene::resonant_period};
 use bevy::camera::CameraOutputMode;
 use bevy::camera::visibility::RenderLayers;
@@ -262,6 +262,11 @@ fn panel(
             });
 
             ui.separator();
+            ui.horizontal(|ui| {
+                ui.radio_value(&mut render.look, Look::Particles, "particles");
+                ui.radio_value(&mut render.look, Look::Liquid, "liquid").on_hover_text("one smooth body of water, with a surface line, foam and spray (L)");
+                ui.label("look");
+            });
             egui::ComboBox::from_label("colour").selected_text(format!("{:?}", render.color_mode)).show_ui(ui, |ui| {
                 for m in [ColorMode::Speed, ColorMode::Density, ColorMode::Pressure] {
                     ui.selectable_value(&mut render.color_mode, m, format!("{m:?}"));
@@ -272,7 +277,9 @@ fn panel(
                     ui.selectable_value(&mut render.overlay, o, format!("{o:?}"));
                 }
             });
-            ui.add(egui::Slider::new(&mut render.sprite_scale, 0.5..=4.0).text("particle size ×"));
+            if render.look == Look::Particles {
+                ui.add(egui::Slider::new(&mut render.sprite_scale, 0.5..=4.0).text("particle size ×"));
+            }
             if render.color_mode == ColorMode::Speed {
                 ui.add(egui::Slider::new(&mut render.max_speed, 0.2..=20.0).logarithmic(true).text("white at m/s"));
             }
