@@ -21,12 +21,14 @@
 //!   chained systems in `FixedUpdate`; runs under `MinimalPlugins`.
 //! - [`sandbox`]: [`sandbox::SandboxPlugin`], the window: particle quads, input, egui panel.
 //! - [`pacing`]: how far one frame may catch up, so heavy scenes slow down instead of freezing.
+//! - [`record`]: clips of the tank view as GIFs, at a fixed interval of simulated time.
 //! - [`cli`]: the headless `run` subcommand.
 
 pub mod cli;
 pub mod fluid;
 pub mod input;
 pub mod pacing;
+pub mod record;
 pub mod render;
 pub mod sandbox;
 pub mod sim;

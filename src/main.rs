@@ -1,5 +1,6 @@
 //! `flipbox`: the sandbox window, or a headless subcommand.
 
+use bevy::app::AppExit;
 use clap::Parser;
 use flipbox::cli::{Cli, Command, bench, run, scaling};
 use std::process::ExitCode;
@@ -68,8 +69,23 @@ fn main() -> ExitCode {
                 look: cli.look.into(),
                 ..Default::default()
             };
-            flipbox::sandbox::run(cli.scene, look, cli.screenshot, cli.frames);
-            ExitCode::SUCCESS
+            let capture = match (cli.screenshot, cli.record) {
+                (Some(path), _) => flipbox::sandbox::Capture::Screenshot(path, cli.frames),
+                (None, Some(path)) => {
+                    let checked = flipbox::record::check_seconds(cli.seconds)
+                        .and_then(|_| flipbox::record::check_target(&path));
+                    if let Err(message) = checked {
+                        eprintln!("error: {message}");
+                        return ExitCode::from(2);
+                    }
+                    flipbox::sandbox::Capture::Clip(path, cli.seconds)
+                }
+                (None, None) => flipbox::sandbox::Capture::None,
+            };
+            match flipbox::sandbox::run(cli.scene, look, capture) {
+                AppExit::Success => ExitCode::SUCCESS,
+                AppExit::Error(code) => ExitCode::from(code.get()),
+            }
         }
     }
 }

@@ -18,7 +18,7 @@ impl Plugin for SandboxPlugin {
         crate::render::plugin(app);
         app.add_plugins(crate::input::SandboxInputPlugin);
         crate::ui::plugin(app);
-        app.add_plugins(crate::pacing::PacingPlugin);
+        app.add_plugins((crate::pacing::PacingPlugin, crate::record::RecordPlugin));
     }
 }
 
@@ -29,9 +29,20 @@ struct ScreenshotPlan {
     frames_left: u32,
 }
 
-/// Opens the sandbox on `scene`, drawn as `look` says; with `screenshot`, renders `frames`
-/// frames, saves a PNG and exits.
-pub fn run(scene: SceneKind, look: RenderSettings, screenshot: Option<PathBuf>, frames: u32) {
+/// What the window does besides running the sandbox.
+#[derive(Clone, Debug, Default)]
+pub enum Capture {
+    /// Nothing: the sandbox runs until closed.
+    #[default]
+    None,
+    /// Render this many frames, save a PNG screenshot and exit.
+    Screenshot(PathBuf, u32),
+    /// Record a clip of this many simulated seconds as a GIF and exit.
+    Clip(PathBuf, f32),
+}
+
+/// Opens the sandbox on `scene`, drawn as `look` says, and takes the `capture` asked for.
+pub fn run(scene: SceneKind, look: RenderSettings, capture: Capture) -> AppExit {
     let mut app = App::new();
     app.add_plugins(
         DefaultPlugins
@@ -51,14 +62,29 @@ pub fn run(scene: SceneKind, look: RenderSettings, screenshot: Option<PathBuf>, 
         scene,
         resolution: scene.default_resolution(),
     });
-    if let Some(path) = screenshot {
-        app.insert_resource(ScreenshotPlan {
-            path,
-            frames_left: frames,
-        })
-        .add_systems(Update, take_screenshot);
+    match capture {
+        Capture::None => {}
+        Capture::Screenshot(path, frames) => {
+            app.insert_resource(ScreenshotPlan {
+                path,
+                frames_left: frames,
+            })
+            .add_systems(Update, take_screenshot);
+        }
+        Capture::Clip(path, seconds) => {
+            app.add_systems(
+                Startup,
+                move |mut start: MessageWriter<crate::record::StartRecording>| {
+                    start.write(crate::record::StartRecording {
+                        path: path.clone(),
+                        seconds,
+                        exit_when_done: true,
+                    });
+                },
+            );
+        }
     }
-    app.run();
+    app.run()
 }
 
 fn take_screenshot(mut commands: Commands, plan: Option<ResMut<ScreenshotPlan>>) {

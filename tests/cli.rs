@@ -268,3 +268,40 @@ fn max_cfl_and_separation_flags_change_the_run() {
     assert_ne!(off[1], default[1], "--separation 0 changed nothing");
     assert!(drift(&off[1]) > 0.0);
 }
+
+#[test]
+fn bad_clip_requests_exit_2_before_any_window_opens() {
+    let taken = scratch("taken.gif");
+    std::fs::write(&taken, b"a user's file").unwrap();
+    let taken = taken.to_str().unwrap().to_owned();
+    let fresh = scratch("fresh.gif");
+    let fresh = fresh.to_str().unwrap().to_owned();
+    let missing = scratch("no-such-folder/clip.gif");
+    let missing = missing.to_str().unwrap().to_owned();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["--record", &taken], "already exists"),
+        (vec!["--record", "clip.png"], ".gif"),
+        (vec!["--record", &missing], "no such folder"),
+        (vec!["--record", &fresh, "--seconds", "0"], "--seconds"),
+        (vec!["--record", &fresh, "--seconds", "61"], "--seconds"),
+        (vec!["--record", &fresh, "--seconds", "NaN"], "--seconds"),
+        (vec!["--seconds", "3"], "--record"),
+        (
+            vec!["--record", &fresh, "--screenshot", "a.png"],
+            "--screenshot",
+        ),
+    ];
+    for (args, named) in cases {
+        // No DISPLAY: had any of these opened a window, it would fail another way.
+        let out = Command::new(env!("CARGO_BIN_EXE_flipbox"))
+            .args(&args)
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(named), "{args:?}: {}", stderr(&out));
+    }
+    assert_eq!(std::fs::read(&taken).unwrap(), b"a user's file");
+    assert!(!std::path::Path::new(&fresh).exists());
+}

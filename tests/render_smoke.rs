@@ -204,3 +204,77 @@ fn liquid_look_closes_the_holes_of_the_particle_look() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+#[ignore = "needs Xvfb and a Vulkan driver (lavapipe); run with --include-ignored"]
+fn a_clip_records_frames_a_fixed_interval_of_simulated_time_apart() {
+    let display = format!(":{}", 90 + (std::process::id() + 7) % 9);
+    let _xvfb = start_xvfb(&display);
+    let dir = std::env::temp_dir().join(format!("flipbox-clip-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let clip = dir.join("clip.gif");
+    let record = || {
+        Command::new(env!("CARGO_BIN_EXE_flipbox"))
+            .args(["--record", clip.to_str().unwrap(), "--seconds", "0.4"])
+            .args(["--scene", "tank", "--look", "liquid"])
+            .env("DISPLAY", &display)
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .expect("run flipbox")
+    };
+    let out = record();
+    assert!(
+        out.status.success(),
+        "flipbox --record failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    use image::AnimationDecoder;
+    let frames = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(&clip).expect("clip written"),
+    ))
+    .unwrap()
+    .into_frames()
+    .collect_frames()
+    .unwrap();
+    // 0.4 s at 25 frames a second, each shown for 40 ms, the tank view only (no panel).
+    assert_eq!(frames.len(), 10);
+    let (w, h) = frames[0].buffer().dimensions();
+    assert!(w <= 720 && w > h, "{w}×{h}");
+    for f in &frames {
+        assert_eq!(f.delay().numer_denom_ms(), (40, 1));
+    }
+    let water = |k: usize| {
+        frames[k]
+            .buffer()
+            .pixels()
+            .filter(|p| flipbox::render::holes::is_water([p[0], p[1], p[2]]))
+            .count() as f32
+            / (w * h) as f32
+    };
+    assert!(
+        water(0) > 0.15,
+        "water covers {:.1}% of the first frame",
+        water(0) * 100.0
+    );
+    // The water moves: the dam-like block of the tank collapses within 0.4 s.
+    let changed = frames[0]
+        .buffer()
+        .pixels()
+        .zip(frames[9].buffer().pixels())
+        .filter(|(a, b)| a.0 != b.0)
+        .count();
+    assert!(
+        changed as f32 > 0.05 * (w * h) as f32,
+        "only {changed} pixels changed"
+    );
+    assert!(
+        !dir.join("clip.gif.part").exists(),
+        "the part file was left behind"
+    );
+    // A second clip to the same name is refused and the first is kept.
+    let before = std::fs::read(&clip).unwrap();
+    let again = record();
+    assert_eq!(again.status.code(), Some(2));
+    assert_eq!(std::fs::read(&clip).unwrap(), before);
+    let _ = std::fs::remove_dir_all(&dir);
+}

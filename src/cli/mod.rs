@@ -16,8 +16,15 @@ use std::path::PathBuf;
 #[command(name = "flipbox", version, about)]
 pub struct Cli {
     /// Open the window, run this many frames, save a PNG screenshot to FILE and exit.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "record")]
     pub screenshot: Option<PathBuf>,
+    /// Open the window, record `--seconds` of simulated time of the tank view as a GIF to FILE
+    /// (which must not exist yet) and exit.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Length of the `--record` clip in simulated seconds (at most 60).
+    #[arg(long, default_value_t = 5.0, requires = "record")]
+    pub seconds: f32,
     /// Scene to open in the sandbox or screenshot.
     #[arg(long, value_parser = parse_scene, default_value = "tank")]
     pub scene: SceneKind,

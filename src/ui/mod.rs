@@ -7,6 +7,7 @@ use crate::fluid::{
 };
 use crate::input::{PointerState, SpawnSettings};
 use crate::pacing::{Pacing, PacingSettings};
+use crate::record::{ClipStatus, StartRecording};
 use crate::render::{ColorMode, Look, Overlay, PanelWidth, RenderSettings};
 use crate::sim::{SceneKind, scene::resonant_period};
 use bevy::camera::CameraOutputMode;
@@ -119,12 +120,12 @@ fn panel(
     mut spawn: ResMut<SpawnSettings>,
     mut input: ResMut<FluidInput>,
     mut panel_width: ResMut<PanelWidth>,
-    diagnostics: Res<FluidDiagnostics>,
-    messages: Res<FluidMessages>,
+    (diagnostics, messages): (Res<FluidDiagnostics>, Res<FluidMessages>),
     pointer: Res<PointerState>,
     rates: Res<Rates>,
     grid: Option<Res<FluidGrid>>,
     (mut pacing_settings, pacing): (ResMut<PacingSettings>, Res<Pacing>),
+    (clip, mut record): (Res<ClipStatus>, MessageWriter<StartRecording>),
     mut pending_resolution: Local<Option<u32>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
@@ -267,6 +268,33 @@ fn panel(
                 ui.radio_value(&mut render.look, Look::Liquid, "liquid").on_hover_text("one smooth body of water, with a surface line, foam and spray (L)");
                 ui.label("look");
             });
+            match &clip.recording {
+                Some((path, done, total)) => {
+                    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                    let per = crate::record::FRAME_INTERVAL.as_secs_f32();
+                    ui.add(egui::ProgressBar::new(*done as f32 / (*total).max(1) as f32).text(format!(
+                        "recording {name}: {:.1} / {:.1} s",
+                        *done as f32 * per,
+                        *total as f32 * per
+                    )));
+                }
+                None => {
+                    ui.horizontal(|ui| {
+                        let button = ui.button(format!("record {:.0} s clip", crate::record::PANEL_SECONDS))
+                            .on_hover_text("the tank view as a GIF, 25 frames per simulated second, into a new flipbox-clip-N.gif in the current folder");
+                        if button.clicked() {
+                            record.write(StartRecording {
+                                path: crate::record::next_free_clip(std::path::Path::new(".")),
+                                seconds: crate::record::PANEL_SECONDS,
+                                exit_when_done: false,
+                            });
+                        }
+                        if let Some(last) = &clip.last {
+                            ui.small(last);
+                        }
+                    });
+                }
+            }
             egui::ComboBox::from_label("colour").selected_text(format!("{:?}", render.color_mode)).show_ui(ui, |ui| {
                 for m in [ColorMode::Speed, ColorMode::Density, ColorMode::Pressure] {
                     ui.selectable_value(&mut render.color_mode, m, format!("{m:?}"));
