@@ -153,6 +153,20 @@ pub fn table(rows: &[ScalingRow]) -> String {
     out
 }
 
+/// One distinct colour per stage (Tableau 10), so no two lines read alike.
+const STAGE_COLOURS: [(u8, u8, u8); 10] = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+];
+
 fn draw(svg: &Path, png: &Path, title: &str, rows: &[ScalingRow]) -> Result<(), String> {
     fn one<DB: DrawingBackend>(
         root: DrawingArea<DB, plotters::coord::Shift>,
@@ -161,22 +175,37 @@ fn draw(svg: &Path, png: &Path, title: &str, rows: &[ScalingRow]) -> Result<(), 
     ) -> Result<(), String> {
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let xmax = rows.iter().map(|r| r.threads).max().unwrap_or(1) as f32;
-        let ymax = rows.iter().map(|r| r.median_ms).fold(1e-3, f32::max) * 1.2;
+        let ymax = rows.iter().map(|r| r.median_ms).fold(1e-3, f32::max) * 1.3;
+        let ymin = rows
+            .iter()
+            .flat_map(|r| r.stages.entries().map(|(_, v)| v))
+            .filter(|v| *v > 0.0)
+            .fold(ymax, f32::min)
+            .max(1e-2)
+            * 0.7;
+        let threads: Vec<usize> = rows.iter().map(|r| r.threads).collect();
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 20))
             .margin(16)
             .x_label_area_size(40)
             .y_label_area_size(56)
-            .build_cartesian_2d(
-                (0.8f32..xmax * 1.25).log_scale(),
-                (1e-2f32..ymax).log_scale(),
-            )
+            // Room on the right for the legend, clear of the lines.
+            .build_cartesian_2d((0.8f32..xmax * 5.0).log_scale(), (ymin..ymax).log_scale())
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
             .x_desc("compute threads")
             .y_desc("ms per step")
-            .x_label_formatter(&|v| format!("{v:.0}"))
+            // Ticks only at the thread counts run.
+            .x_label_formatter(&|v| {
+                let n = v.round();
+                if (v - n).abs() < 1e-3 && threads.contains(&(n as usize)) {
+                    format!("{n:.0}")
+                } else {
+                    String::new()
+                }
+            })
+            .y_label_formatter(&|v| super::charts::plain_label(*v))
             .draw()
             .map_err(|e| e.to_string())?;
         let mut series: Vec<(&str, Vec<(f32, f32)>)> = vec![(
@@ -196,7 +225,8 @@ fn draw(svg: &Path, png: &Path, title: &str, rows: &[ScalingRow]) -> Result<(), 
             let colour = if k == 0 {
                 BLACK.to_rgba()
             } else {
-                Palette99::pick(k - 1).to_rgba()
+                let (r, g, b) = STAGE_COLOURS[(k - 1) % STAGE_COLOURS.len()];
+                RGBColor(r, g, b).to_rgba()
             };
             let width = if k == 0 { 3 } else { 2 };
             chart
