@@ -157,9 +157,11 @@ fn keys(
     mut scene: ResMut<SceneSettings>,
     mut slosh: ResMut<SloshSettings>,
     mut input: ResMut<FluidInput>,
-    mut render: ResMut<crate::render::RenderSettings>,
+    render: Option<ResMut<crate::render::RenderSettings>>,
 ) {
-    if keys.just_pressed(KeyCode::KeyL) {
+    if keys.just_pressed(KeyCode::KeyL)
+        && let Some(mut render) = render
+    {
         use crate::render::Look;
         render.look = match render.look {
             Look::Particles => Look::Liquid,

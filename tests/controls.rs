@@ -103,6 +103,20 @@ fn keys_pause_step_toggle_sloshing_remove_obstacles_reset_and_pick_scenes() {
     tap(&mut app, KeyCode::KeyG);
     assert!(!app.world().resource::<SloshSettings>().enabled);
 
+    // L switches the look where the sandbox draws (headless, without drawing, it does nothing).
+    tap(&mut app, KeyCode::KeyL);
+    app.init_resource::<flipbox::render::RenderSettings>();
+    let look = |app: &App| {
+        app.world()
+            .resource::<flipbox::render::RenderSettings>()
+            .look
+    };
+    assert_eq!(look(&app), flipbox::render::Look::Particles);
+    tap(&mut app, KeyCode::KeyL);
+    assert_eq!(look(&app), flipbox::render::Look::Liquid);
+    tap(&mut app, KeyCode::KeyL);
+    assert_eq!(look(&app), flipbox::render::Look::Particles);
+
     assert_eq!(obstacles(&mut app).len(), 1);
     tap(&mut app, KeyCode::Delete);
     assert_eq!(obstacles(&mut app).len(), 0);

@@ -163,11 +163,11 @@ fn liquid_look_closes_the_holes_of_the_particle_look() {
     let _xvfb = start_xvfb(&display);
     let dir = std::env::temp_dir().join(format!("flipbox-liquid-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let shot = |name: &str, look: &str| {
+    let shot = |name: &str, look: &str, color: &str| {
         let out = dir.join(name);
         let run = Command::new(env!("CARGO_BIN_EXE_flipbox"))
             .args(["--screenshot", out.to_str().unwrap(), "--frames", "60"])
-            .args(["--scene", "tank", "--look", look])
+            .args(["--scene", "tank", "--look", look, "--color", color])
             .env("DISPLAY", &display)
             .env_remove("WAYLAND_DISPLAY")
             .output()
@@ -179,8 +179,8 @@ fn liquid_look_closes_the_holes_of_the_particle_look() {
         );
         image::open(&out).expect("screenshot written").to_rgb8()
     };
-    let particles = shot("particles.png", "particles");
-    let liquid = shot("liquid.png", "liquid");
+    let particles = shot("particles.png", "particles", "speed");
+    let liquid = shot("liquid.png", "liquid", "speed");
     let (p, l) = (holes(&particles), holes(&liquid));
     eprintln!(
         "background enclosed by water: particles {:.3}%, liquid {:.3}%",
@@ -201,6 +201,26 @@ fn liquid_look_closes_the_holes_of_the_particle_look() {
         "liquid look {:.3}% against particle look {:.3}%",
         l * 100.0,
         p * 100.0
+    );
+    // The colour modes survive the smoothing: by pressure, the water gets lighter (greener)
+    // towards the floor.
+    let pressure = shot("pressure.png", "liquid", "pressure");
+    let h = pressure.height() as f32;
+    let green = |rows: std::ops::Range<f32>| {
+        let (lo, hi) = ((rows.start * h) as u32, (rows.end * h) as u32);
+        let (sum, n) = pressure
+            .enumerate_pixels()
+            .filter(|(_, y, p)| {
+                (lo..hi).contains(y) && p[2] > 140 && p[2] as i32 > p[0] as i32 + 40
+            })
+            .fold((0u64, 0u64), |(s, n), (_, _, p)| (s + p[1] as u64, n + 1));
+        assert!(n > 1000, "no water in rows {rows:?}");
+        sum as f32 / n as f32
+    };
+    let (deep, shallow) = (green(0.78..0.86), green(0.52..0.60));
+    assert!(
+        deep > shallow + 25.0,
+        "pressure colouring in the liquid look: green {deep:.0} deep, {shallow:.0} shallow"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
