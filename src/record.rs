@@ -174,7 +174,7 @@ struct Recording {
     frames: u32,
     requested: u32,
     received: Arc<AtomicU32>,
-    sender: Option<mpsc::Sender<(u32, RgbaImage)>>,
+    sender: mpsc::Sender<(u32, RgbaImage)>,
     worker: Option<JoinHandle<Result<u32, String>>>,
     exit_when_done: bool,
     /// Pacing as it was before the clip.
@@ -233,7 +233,7 @@ fn start_recording(
             frames: count,
             requested: 0,
             received: Arc::new(AtomicU32::new(0)),
-            sender: Some(sender),
+            sender,
             worker: Some(worker),
             exit_when_done: request.exit_when_done,
             pacing: pacing.enabled,
@@ -300,9 +300,7 @@ fn capture_frame(
     }
     recording.advancing = false;
     commands.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::ZERO));
-    let Some(sender) = recording.sender.clone() else {
-        return;
-    };
+    let sender = recording.sender.clone();
     let full = window
         .single()
         .map(|w| UVec2::new(w.physical_width(), w.physical_height()))
@@ -368,7 +366,6 @@ fn finish_recording(
         return;
     }
     // Every frame is with the encoder, which stops after the last.
-    recording.sender = None;
     let part = part_path(&recording.path);
     let result = recording
         .worker

@@ -45,11 +45,19 @@ fn start_xvfb(display: &str) -> Xvfb {
     Xvfb(child)
 }
 
-/// Runs the real binary under `display` with `args`, and returns its screenshot.
-fn screenshot(display: &str, dir: &std::path::Path, name: &str, args: &[&str]) -> image::RgbImage {
+/// Runs the real binary under `display` with `args` for `frames` frames, and returns its
+/// screenshot.
+fn screenshot(
+    display: &str,
+    dir: &std::path::Path,
+    name: &str,
+    frames: u32,
+    args: &[&str],
+) -> image::RgbImage {
     let shot = dir.join(name);
+    let frames = frames.to_string();
     let out = Command::new(env!("CARGO_BIN_EXE_flipbox"))
-        .args(["--screenshot", shot.to_str().unwrap(), "--frames", "12"])
+        .args(["--screenshot", shot.to_str().unwrap(), "--frames", &frames])
         .args(args)
         .env("DISPLAY", display)
         .env_remove("WAYLAND_DISPLAY")
@@ -61,6 +69,19 @@ fn screenshot(display: &str, dir: &std::path::Path, name: &str, args: &[&str]) -
         String::from_utf8_lossy(&out.stderr)
     );
     image::open(&shot).expect("screenshot written").to_rgb8()
+}
+
+/// Mean green of the water (blue well above red) in the band of rows `rows` (shares of the
+/// height): the pressure colouring's lightness.
+fn water_green(img: &image::RgbImage, rows: std::ops::Range<f32>) -> f32 {
+    let h = img.height() as f32;
+    let (lo, hi) = ((rows.start * h) as u32, (rows.end * h) as u32);
+    let (sum, n) = img
+        .enumerate_pixels()
+        .filter(|(_, y, p)| (lo..hi).contains(y) && p[2] > 140 && p[2] as i32 > p[0] as i32 + 40)
+        .fold((0u64, 0u64), |(s, n), (_, _, p)| (s + p[1] as u64, n + 1));
+    assert!(n > 1000, "no water in rows {rows:?}");
+    sum as f32 / n as f32
 }
 
 /// Share of the image's pixels that `pick` selects.
@@ -77,7 +98,7 @@ fn sandbox_renders_water_under_lavapipe() {
     let dir = std::env::temp_dir().join(format!("flipbox-smoke-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
 
-    let img = screenshot(&display, &dir, "tank.png", &["--scene", "tank"]);
+    let img = screenshot(&display, &dir, "tank.png", 12, &["--scene", "tank"]);
     let (w, h) = img.dimensions();
     assert!(w >= 800 && h >= 450, "screenshot is {w}×{h}");
     // Water is drawn blue: blue well above red. The tank scene's block fills about half the tank,
@@ -98,6 +119,7 @@ fn sandbox_renders_water_under_lavapipe() {
         &display,
         &dir,
         "modes.png",
+        12,
         &[
             "--scene",
             "tank",
@@ -107,18 +129,10 @@ fn sandbox_renders_water_under_lavapipe() {
             "cells",
         ],
     );
-    let water_green = |rows: std::ops::Range<f32>| {
-        let (lo, hi) = ((rows.start * h as f32) as u32, (rows.end * h as f32) as u32);
-        let (sum, n) = modes
-            .enumerate_pixels()
-            .filter(|(_, y, p)| {
-                (lo..hi).contains(y) && p[2] > 140 && p[2] as i32 > p[0] as i32 + 40
-            })
-            .fold((0u64, 0u64), |(s, n), (_, _, p)| (s + p[1] as u64, n + 1));
-        assert!(n > 1000, "no water in rows {rows:?}");
-        sum as f32 / n as f32
-    };
-    let (deep, shallow) = (water_green(0.78..0.86), water_green(0.52..0.60));
+    let (deep, shallow) = (
+        water_green(&modes, 0.78..0.86),
+        water_green(&modes, 0.52..0.60),
+    );
     assert!(
         deep > shallow + 25.0,
         "pressure colouring: mean green {deep:.0} near the floor, {shallow:.0} higher up"
@@ -164,20 +178,8 @@ fn liquid_look_closes_the_holes_of_the_particle_look() {
     let dir = std::env::temp_dir().join(format!("flipbox-liquid-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let shot = |name: &str, look: &str, color: &str| {
-        let out = dir.join(name);
-        let run = Command::new(env!("CARGO_BIN_EXE_flipbox"))
-            .args(["--screenshot", out.to_str().unwrap(), "--frames", "60"])
-            .args(["--scene", "tank", "--look", look, "--color", color])
-            .env("DISPLAY", &display)
-            .env_remove("WAYLAND_DISPLAY")
-            .output()
-            .expect("run flipbox");
-        assert!(
-            run.status.success(),
-            "flipbox --look {look} failed: {}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-        image::open(&out).expect("screenshot written").to_rgb8()
+        let args = ["--scene", "tank", "--look", look, "--color", color];
+        screenshot(&display, &dir, name, 60, &args)
     };
     let particles = shot("particles.png", "particles", "speed");
     let liquid = shot("liquid.png", "liquid", "speed");
@@ -205,19 +207,10 @@ fn liquid_look_closes_the_holes_of_the_particle_look() {
     // The colour modes survive the smoothing: by pressure, the water gets lighter (greener)
     // towards the floor.
     let pressure = shot("pressure.png", "liquid", "pressure");
-    let h = pressure.height() as f32;
-    let green = |rows: std::ops::Range<f32>| {
-        let (lo, hi) = ((rows.start * h) as u32, (rows.end * h) as u32);
-        let (sum, n) = pressure
-            .enumerate_pixels()
-            .filter(|(_, y, p)| {
-                (lo..hi).contains(y) && p[2] > 140 && p[2] as i32 > p[0] as i32 + 40
-            })
-            .fold((0u64, 0u64), |(s, n), (_, _, p)| (s + p[1] as u64, n + 1));
-        assert!(n > 1000, "no water in rows {rows:?}");
-        sum as f32 / n as f32
-    };
-    let (deep, shallow) = (green(0.78..0.86), green(0.52..0.60));
+    let (deep, shallow) = (
+        water_green(&pressure, 0.78..0.86),
+        water_green(&pressure, 0.52..0.60),
+    );
     assert!(
         deep > shallow + 25.0,
         "pressure colouring in the liquid look: green {deep:.0} deep, {shallow:.0} shallow"
