@@ -2,19 +2,25 @@
 //!
 //! | input | action |
 //! |---|---|
-//! | left drag | move the obstacle under the cursor |
+//! | left button | the tool's action (below) |
 //! | right click / hold | spawn water at the cursor |
 //! | shift + right | erase water under the cursor |
 //! | middle click | add an obstacle |
 //! | Delete / Backspace | remove the newest obstacle |
 //! | Space / `.` | pause / single step |
-//! | R, G, 1–4 | reset, sloshing on/off, pick a scene |
+//! | R, G, L, 1–5 | reset, sloshing on/off, look, pick a scene |
+//! | Ctrl+S | save the scene (the panel's file name) |
+//!
+//! The tools ([`Tool`]), picked in the panel or with a key: **D** drag an obstacle or body,
+//! **P** pour water, **E** erase water, **W** paint wall, **X** erase wall, **B** draw a box of
+//! wall (press at one corner, release at the other).
 
 use crate::fluid::{
-    EraseRequest, FluidInput, ObstacleBody, SceneSettings, SloshSettings, SpawnRequest, StepControl,
+    EraseRequest, FluidInput, ObstacleBody, SceneSettings, SloshSettings, SpawnRequest,
+    StepControl, WallEdit,
 };
 use crate::render::TankCamera;
-use crate::sim::SceneKind;
+use crate::sim::{BodyKind, SceneKind};
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_input};
@@ -29,6 +35,8 @@ impl Plugin for SandboxInputPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<PointerState>()
             .init_resource::<SpawnSettings>()
+            .init_resource::<ToolSettings>()
+            .add_message::<SaveShortcut>()
             .add_systems(
                 RunFixedMainLoop,
                 (
@@ -65,13 +73,76 @@ impl Default for SpawnSettings {
     }
 }
 
-/// Where the cursor is, in sim metres, and the hold timer.
+/// What the left button does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Reflect)]
+pub enum Tool {
+    /// Drag the obstacle or body under the cursor (D).
+    #[default]
+    Drag,
+    /// Pour water (P).
+    Pour,
+    /// Erase water (E).
+    EraseWater,
+    /// Paint wall cells (W).
+    PaintWall,
+    /// Erase wall cells (X).
+    EraseWall,
+    /// A box of wall from press to release (B).
+    WallBox,
+}
+
+impl Tool {
+    /// Every tool with its key and label, in the panel's order.
+    pub const ALL: [(Tool, KeyCode, &'static str); 6] = [
+        (Tool::Drag, KeyCode::KeyD, "drag (D)"),
+        (Tool::Pour, KeyCode::KeyP, "pour (P)"),
+        (Tool::EraseWater, KeyCode::KeyE, "erase water (E)"),
+        (Tool::PaintWall, KeyCode::KeyW, "paint wall (W)"),
+        (Tool::EraseWall, KeyCode::KeyX, "erase wall (X)"),
+        (Tool::WallBox, KeyCode::KeyB, "wall box (B)"),
+    ];
+}
+
+/// The tool and its sizes.
+#[derive(Resource, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Resource)]
+pub struct ToolSettings {
+    /// What the left button does. Default: [`Tool::Drag`].
+    pub tool: Tool,
+    /// Radius of the wall brush, m; clamped to [0, 5]. Default: `0.04`.
+    pub brush_radius: f32,
+    /// Radius of a body dropped from the panel, m. Default: `0.1`.
+    pub body_radius: f32,
+    /// Density of a body dropped from the panel, kg/m³. Default: `500`.
+    pub body_density: f32,
+}
+
+impl Default for ToolSettings {
+    fn default() -> Self {
+        Self {
+            tool: Tool::Drag,
+            brush_radius: 0.04,
+            body_radius: 0.1,
+            body_density: 500.0,
+        }
+    }
+}
+
+/// Ctrl+S was pressed: the panel saves under its file name.
+#[derive(Message, Clone, Copy, Debug)]
+pub struct SaveShortcut;
+
+/// Where the cursor is, in sim metres, and what a held button is in the middle of.
 #[derive(Resource, Default, Clone, Copy, Debug)]
 pub struct PointerState {
     /// Cursor in sim metres, if over the tank view.
     pub world: Option<Vec2>,
     /// Time until the next burst while the right button is held, s.
     pub spawn_cooldown: f32,
+    /// Where the wall brush was last frame, so a fast stroke leaves no gaps.
+    pub last_paint: Option<Vec2>,
+    /// The first corner of a wall box being drawn.
+    pub box_start: Option<Vec2>,
 }
 
 fn track_cursor(
@@ -97,39 +168,76 @@ fn track_cursor(
     }
 }
 
+/// Walls painted (or erased) along the stroke from `from` to `to`, a disc every half brush.
+pub fn brush_stroke(from: Vec2, to: Vec2, radius: f32, solid: bool) -> Vec<WallEdit> {
+    let step = (0.5 * radius).max(1e-3);
+    let n = ((to - from).length() / step).ceil().clamp(1.0, 1000.0) as usize;
+    (0..=n)
+        .map(|k| WallEdit::Disc {
+            at: from.lerp(to, k as f32 / n as f32),
+            radius,
+            solid,
+        })
+        .collect()
+}
+
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a Bevy system: the buttons, the tool and what each tool edits"
+)]
 fn pointer_buttons(
     buttons: Res<ButtonInput<MouseButton>>,
     keys: Res<ButtonInput<KeyCode>>,
     time: Res<Time>,
     spawn: Res<SpawnSettings>,
+    tools: Res<ToolSettings>,
     obstacles: Query<(Entity, &ObstacleBody)>,
     mut pointer: ResMut<PointerState>,
     mut input: ResMut<FluidInput>,
 ) {
     let Some(at) = pointer.world else { return };
-    if buttons.just_pressed(MouseButton::Left) {
-        let hit = obstacles
-            .iter()
-            .filter(|(_, o)| o.0.position.distance(at) < o.0.radius * 1.5)
-            .min_by(|a, b| {
-                a.1.0
-                    .position
-                    .distance(at)
-                    .total_cmp(&b.1.0.position.distance(at))
-            });
-        if let Some((entity, _)) = hit {
-            input.dragged = Some(entity);
-            input.drag_target = Some(at);
+    let left = buttons.pressed(MouseButton::Left);
+    match tools.tool {
+        Tool::Drag if buttons.just_pressed(MouseButton::Left) => {
+            let hit = obstacles
+                .iter()
+                .filter(|(_, o)| {
+                    o.0.kind != BodyKind::Static && o.0.position.distance(at) < o.0.radius * 1.5
+                })
+                .min_by(|a, b| {
+                    a.1.0
+                        .position
+                        .distance(at)
+                        .total_cmp(&b.1.0.position.distance(at))
+                });
+            if let Some((entity, _)) = hit {
+                input.dragged = Some(entity);
+                input.drag_target = Some(at);
+            }
         }
+        Tool::PaintWall | Tool::EraseWall if left => {
+            let from = pointer.last_paint.unwrap_or(at);
+            let radius = tools.brush_radius.clamp(0.0, 5.0);
+            let solid = tools.tool == Tool::PaintWall;
+            input
+                .wall_edits
+                .extend(brush_stroke(from, at, radius, solid));
+            pointer.last_paint = Some(at);
+        }
+        Tool::WallBox if buttons.just_pressed(MouseButton::Left) => pointer.box_start = Some(at),
+        _ => {}
     }
-    if buttons.just_pressed(MouseButton::Middle) {
-        input.add_obstacles.push(at);
-    }
-    if buttons.pressed(MouseButton::Right) {
+    let pouring = tools.tool == Tool::Pour && left;
+    let erasing = tools.tool == Tool::EraseWater && left;
+    let right = buttons.pressed(MouseButton::Right);
+    if pouring || erasing || right {
         pointer.spawn_cooldown -= time.delta_secs();
-        if buttons.just_pressed(MouseButton::Right) || pointer.spawn_cooldown <= 0.0 {
+        let fresh =
+            buttons.just_pressed(MouseButton::Right) || buttons.just_pressed(MouseButton::Left);
+        if fresh || pointer.spawn_cooldown <= 0.0 {
             pointer.spawn_cooldown = spawn.interval.max(0.01);
-            if keys.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]) {
+            let shift = keys.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]);
+            if erasing || (right && shift) {
                 input.erases.push(EraseRequest {
                     at,
                     radius: spawn.erase_radius.clamp(0.01, 5.0),
@@ -142,23 +250,57 @@ fn pointer_buttons(
             }
         }
     }
-}
-
-fn release_buttons(buttons: Res<ButtonInput<MouseButton>>, mut input: ResMut<FluidInput>) {
-    if !buttons.pressed(MouseButton::Left) && input.dragged.is_some() {
-        input.dragged = None;
-        input.drag_target = None;
+    if buttons.just_pressed(MouseButton::Middle) {
+        input.add_obstacles.push(at);
     }
 }
 
+fn release_buttons(
+    buttons: Res<ButtonInput<MouseButton>>,
+    mut pointer: ResMut<PointerState>,
+    mut input: ResMut<FluidInput>,
+) {
+    if buttons.pressed(MouseButton::Left) {
+        return;
+    }
+    if input.dragged.is_some() {
+        input.dragged = None;
+        input.drag_target = None;
+    }
+    pointer.last_paint = None;
+    if let Some(a) = pointer.box_start.take()
+        && let Some(b) = pointer.world
+    {
+        input.wall_edits.push(WallEdit::Box { a, b, solid: true });
+    }
+}
+
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a Bevy system: each key edits its own resource"
+)]
 fn keys(
     keys: Res<ButtonInput<KeyCode>>,
     mut control: ResMut<StepControl>,
     mut scene: ResMut<SceneSettings>,
     mut slosh: ResMut<SloshSettings>,
     mut input: ResMut<FluidInput>,
+    mut tools: ResMut<ToolSettings>,
+    mut save: MessageWriter<SaveShortcut>,
     render: Option<ResMut<crate::render::RenderSettings>>,
 ) {
+    let ctrl = keys.any_pressed([KeyCode::ControlLeft, KeyCode::ControlRight]);
+    if ctrl {
+        if keys.just_pressed(KeyCode::KeyS) {
+            save.write(SaveShortcut);
+        }
+        return;
+    }
+    for (tool, key, _) in Tool::ALL {
+        if keys.just_pressed(key) {
+            tools.tool = tool;
+        }
+    }
     if keys.just_pressed(KeyCode::KeyL)
         && let Some(mut render) = render
     {
@@ -189,15 +331,13 @@ fn keys(
         KeyCode::Digit2,
         KeyCode::Digit3,
         KeyCode::Digit4,
+        KeyCode::Digit5,
     ]
     .into_iter()
     .zip(SceneKind::ALL)
     {
         if keys.just_pressed(key) {
-            *scene = SceneSettings {
-                scene: kind,
-                resolution: kind.default_resolution(),
-            };
+            *scene = SceneSettings::builtin(kind, None);
         }
     }
 }

@@ -31,6 +31,7 @@ pub mod pacing;
 pub mod record;
 pub mod render;
 pub mod sandbox;
+pub mod scene_file;
 pub mod sim;
 pub mod ui;
 

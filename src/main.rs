@@ -82,7 +82,15 @@ fn main() -> ExitCode {
                 }
                 (None, None) => flipbox::sandbox::Capture::None,
             };
-            match flipbox::sandbox::run(cli.scene, look, capture) {
+            let scene = match cli.scene_file {
+                Some(path) if !path.is_file() => {
+                    eprintln!("error: --scene-file {}: no such file", path.display());
+                    return ExitCode::from(2);
+                }
+                Some(path) => flipbox::fluid::SceneSource::File(path),
+                None => flipbox::fluid::SceneSource::Builtin(cli.scene),
+            };
+            match flipbox::sandbox::run(scene, look, capture) {
                 AppExit::Success => ExitCode::SUCCESS,
                 AppExit::Error(code) => ExitCode::from(code.get()),
             }

@@ -1,5 +1,6 @@
 //! The window: [`FluidPlugin`] plus drawing, input and the egui panel.
 
+use crate::fluid::SceneSource;
 use crate::fluid::{FluidPlugin, SceneSettings};
 use crate::render::RenderSettings;
 use crate::sim::SceneKind;
@@ -41,12 +42,23 @@ pub enum Capture {
     Clip(PathBuf, f32),
 }
 
-/// Opens the sandbox on `scene`, drawn as `look` says, and takes the `capture` asked for.
-pub fn run(scene: SceneKind, look: RenderSettings, capture: Capture) -> AppExit {
+/// Opens the sandbox on `scene`, drawn as `look` says, and takes the `capture` asked for. A
+/// scene file is watched: saved edits reload it.
+pub fn run(scene: SceneSource, look: RenderSettings, capture: Capture) -> AppExit {
     let mut app = App::new();
+    if let SceneSource::File(path) = &scene
+        && let Err(e) = crate::scene_file::register_scene_dir(&mut app, path)
+    {
+        eprintln!("error: --scene-file {e}");
+        return AppExit::from_code(2);
+    }
     app.add_plugins(
         DefaultPlugins
             .set(crate::fluid::task_pool_plugin())
+            .set(AssetPlugin {
+                watch_for_changes_override: Some(matches!(scene, SceneSource::File(_))),
+                ..default()
+            })
             .set(WindowPlugin {
                 primary_window: Some(Window {
                     title: "flipbox — FLIP water sandbox".into(),
@@ -60,7 +72,7 @@ pub fn run(scene: SceneKind, look: RenderSettings, capture: Capture) -> AppExit 
     .insert_resource(look)
     .insert_resource(SceneSettings {
         scene,
-        resolution: scene.default_resolution(),
+        resolution: None,
     });
     match capture {
         Capture::None => {}
@@ -195,7 +207,7 @@ pub fn render_bench(plan: RenderBenchPlan) -> RenderReport {
     )
     .add_plugins(ScheduleRunnerPlugin::run_loop(std::time::Duration::ZERO))
     .add_plugins(FluidPlugin::default())
-    .insert_resource(SceneSettings { scene, resolution })
+    .insert_resource(SceneSettings::builtin(scene, Some(resolution)))
     .insert_resource(crate::fluid::StepControl {
         paused: !physics,
         step_requests: 0,

@@ -4,55 +4,11 @@
 mod common;
 
 use bevy::input::ButtonState;
-use bevy::input::keyboard::{Key, KeyboardInput, NativeKey};
-use bevy::input::mouse::MouseButtonInput;
 use bevy::prelude::*;
-use bevy_egui::input::EguiWantsInput;
 use common::*;
 use flipbox::fluid::{FluidGrid, FluidInput, FluidSettings, ObstacleBody, SloshSettings};
-use flipbox::input::{PointerState, SandboxInputPlugin, SpawnSettings};
+use flipbox::input::SpawnSettings;
 use flipbox::prelude::*;
-use flipbox::sim::SceneConfig;
-
-/// A headless app with Bevy's input plugin and the sandbox's input systems; egui wants nothing.
-fn controls_app(scene: SceneKind, resolution: u32) -> App {
-    app_with(scene, resolution, 60.0, |app| {
-        app.add_plugins((bevy::input::InputPlugin, SandboxInputPlugin))
-            .init_resource::<EguiWantsInput>();
-    })
-}
-
-fn key(app: &mut App, key_code: KeyCode, state: ButtonState) {
-    app.world_mut().write_message(KeyboardInput {
-        key_code,
-        logical_key: Key::Unidentified(NativeKey::Unidentified),
-        state,
-        text: None,
-        repeat: false,
-        window: Entity::PLACEHOLDER,
-    });
-}
-
-/// Press in one frame, release in the next.
-fn tap(app: &mut App, key_code: KeyCode) {
-    key(app, key_code, ButtonState::Pressed);
-    app.update();
-    key(app, key_code, ButtonState::Released);
-    app.update();
-}
-
-fn mouse(app: &mut App, button: MouseButton, state: ButtonState) {
-    app.world_mut().write_message(MouseButtonInput {
-        button,
-        state,
-        window: Entity::PLACEHOLDER,
-    });
-}
-
-/// Puts the cursor at `at` (sim metres), as the cursor tracking does over the tank view.
-fn point(app: &mut App, at: Option<Vec2>) {
-    app.world_mut().resource_mut::<PointerState>().world = at;
-}
 
 fn obstacles(app: &mut App) -> Vec<(Entity, flipbox::sim::Obstacle)> {
     let world = app.world_mut();
@@ -63,23 +19,25 @@ fn obstacles(app: &mut App) -> Vec<(Entity, flipbox::sim::Obstacle)> {
         .collect()
 }
 
-fn scene_particles(kind: SceneKind, resolution: u32) -> usize {
-    SceneConfig {
-        kind,
-        resolution: Some(resolution),
-        ..Default::default()
-    }
-    .build()
-    .unwrap()
-    .positions
-    .len()
+fn scene_particles(kind: SceneKind) -> usize {
+    flipbox::scene_file::builtin_spec(kind)
+        .unwrap()
+        .build(None)
+        .unwrap()
+        .positions
+        .len()
 }
 
 #[test]
 fn keys_pause_step_toggle_sloshing_remove_obstacles_reset_and_pick_scenes() {
     let mut app = controls_app(SceneKind::Tank, 40);
     run_steps(&mut app, 3, 20);
-    let initial = scene_particles(SceneKind::Tank, 40);
+    let initial = flipbox::scene_file::builtin_spec(SceneKind::Tank)
+        .unwrap()
+        .build(Some(40))
+        .unwrap()
+        .positions
+        .len();
 
     tap(&mut app, KeyCode::Space);
     assert!(app.world().resource::<StepControl>().paused);
@@ -145,13 +103,10 @@ fn keys_pause_step_toggle_sloshing_remove_obstacles_reset_and_pick_scenes() {
         (KeyCode::Digit1, SceneKind::ALL[0]),
     ] {
         tap(&mut app, digit);
+        settle_scene(&mut app);
         let scene = app.world().resource::<SceneSettings>().clone();
-        assert_eq!(scene.scene, kind);
-        assert_eq!(
-            particle_count(&mut app),
-            scene_particles(kind, kind.default_resolution()),
-            "{kind:?}"
-        );
+        assert_eq!(scene.kind(), Some(kind));
+        assert_eq!(particle_count(&mut app), scene_particles(kind), "{kind:?}");
         assert!(!last(&app).has_nan());
     }
 }

@@ -8,7 +8,7 @@ use common::*;
 use flipbox::fluid::{FluidGrid, ObstacleBody};
 use flipbox::pacing::{Pacing, PacingPlugin, PacingSettings};
 use flipbox::prelude::*;
-use flipbox::sim::{SceneConfig, Simulation};
+use flipbox::sim::Simulation;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -52,13 +52,10 @@ fn tank_gives_the_same_state_at_20_60_and_144_fps() {
 fn ecs_pipeline_reproduces_the_core_bit_for_bit() {
     let mut app = app(SceneKind::DamBreak, 32, 60.0);
     run_steps(&mut app, 45, 1000);
-    let scene = SceneConfig {
-        kind: SceneKind::DamBreak,
-        resolution: Some(32),
-        ..Default::default()
-    }
-    .build()
-    .unwrap();
+    let scene = flipbox::scene_file::builtin_spec(SceneKind::DamBreak)
+        .unwrap()
+        .build(Some(32))
+        .unwrap();
     let mut sim = Simulation::new(scene);
     for _ in 0..45 {
         sim.step(1.0 / 60.0);

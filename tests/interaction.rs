@@ -9,7 +9,6 @@ use flipbox::fluid::{
     SceneSettings, SloshSettings, SpawnRequest, StepControl,
 };
 use flipbox::prelude::*;
-use flipbox::sim::SceneConfig;
 
 fn obstacle(app: &mut App) -> (Entity, flipbox::sim::Obstacle) {
     let world = app.world_mut();
@@ -225,17 +224,14 @@ fn settings_changes_rebuild_cleanly_and_out_of_range_values_are_clamped() {
     let mut app = app(SceneKind::Tank, 40, 60.0);
     run_steps(&mut app, 5, 50);
     let expected = |kind, res| {
-        SceneConfig {
-            kind,
-            resolution: Some(res),
-            ..Default::default()
-        }
-        .build()
-        .unwrap()
-        .positions
-        .len()
+        flipbox::scene_file::builtin_spec(kind)
+            .unwrap()
+            .build(Some(res))
+            .unwrap()
+            .positions
+            .len()
     };
-    app.world_mut().resource_mut::<SceneSettings>().resolution = 60;
+    app.world_mut().resource_mut::<SceneSettings>().resolution = Some(60);
     app.update();
     assert_eq!(particle_count(&mut app), expected(SceneKind::Tank, 60));
     {
@@ -260,18 +256,17 @@ fn settings_changes_rebuild_cleanly_and_out_of_range_values_are_clamped() {
             .iter()
             .any(|m| m.contains("flip ratio"))
     );
-    *app.world_mut().resource_mut::<SceneSettings>() = SceneSettings {
-        scene: SceneKind::DamBreak,
-        resolution: 100_000,
-    };
-    app.update();
-    assert_eq!(app.world().resource::<SceneSettings>().resolution, 800);
+    *app.world_mut().resource_mut::<SceneSettings>() =
+        SceneSettings::builtin(SceneKind::DamBreak, Some(100_000));
+    settle_scene(&mut app);
+    assert_eq!(
+        app.world().resource::<SceneSettings>().resolution,
+        Some(800)
+    );
     assert_eq!(particle_count(&mut app), expected(SceneKind::DamBreak, 800));
-    *app.world_mut().resource_mut::<SceneSettings>() = SceneSettings {
-        scene: SceneKind::Still,
-        resolution: 30,
-    };
-    app.update();
+    *app.world_mut().resource_mut::<SceneSettings>() =
+        SceneSettings::builtin(SceneKind::Still, Some(30));
+    settle_scene(&mut app);
     assert_eq!(particle_count(&mut app), expected(SceneKind::Still, 30));
     let world = app.world_mut();
     assert_eq!(world.query::<&ObstacleBody>().iter(world).count(), 0);

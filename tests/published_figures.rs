@@ -4,6 +4,7 @@
 //! `stability.md` into `assets/bench/` when the physics changes on purpose.
 
 use flipbox::cli::figures::{FIGURES, measure, parse};
+use flipbox::sim::SceneKind;
 use flipbox::sim::stability::{StabilityCase, parse_table, run_case};
 
 const FIGURES_CSV: &str = include_str!("../assets/bench/figures.csv");
@@ -58,7 +59,13 @@ fn stability_matrix_holds_at_its_published_settings() {
                 s.spawn(move || {
                     cases
                         .iter()
-                        .map(|&c| run_case(c, 50, 10.0))
+                        .map(|&c| {
+                            let tank = flipbox::scene_file::builtin_spec(SceneKind::Tank)
+                                .expect("tank.ron parses")
+                                .build(Some(50))
+                                .expect("tank.ron builds");
+                            run_case(c, tank, 10.0)
+                        })
                         .collect::<Vec<_>>()
                 })
             })

@@ -70,10 +70,11 @@ fn run_scene(
     };
     let mut app = headless_app(
         settings.clone(),
-        SceneSettings { scene, resolution },
+        SceneSettings::builtin(scene, Some(resolution)),
         slosh,
         1.0 / 60.0,
-    );
+    )
+    .expect("the built-in scenes load (tested)");
     app.world_mut().run_schedule(FixedMain);
     if let Some(fraction) = keep_below {
         // Thin the water block to vary the particle count on a fixed grid.
@@ -486,9 +487,13 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
     let mut rows = Vec::new();
     for &case in stability_cases {
         bar.set_message(case.label());
+        let tank = crate::scene_file::builtin_spec(SceneKind::Tank)
+            .map_err(|e| format!("tank.ron: {e}"))?
+            .build(Some(50))
+            .map_err(|e| format!("tank.ron: {e}"))?;
         rows.push(stability::run_case(
             case,
-            50,
+            tank,
             if args.quick { 3.0 } else { 10.0 },
         ));
         bar.inc(1);

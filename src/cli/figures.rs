@@ -110,10 +110,11 @@ fn history(
     };
     let mut app = headless_app(
         settings,
-        SceneSettings { scene, resolution },
+        SceneSettings::builtin(scene, Some(resolution)),
         slosh,
         1.0 / 60.0,
-    );
+    )
+    .expect("the built-in scenes load (tested)");
     (0..steps)
         .map(|_| {
             app.world_mut().run_schedule(FixedMain);

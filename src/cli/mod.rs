@@ -25,9 +25,13 @@ pub struct Cli {
     /// Length of the `--record` clip in simulated seconds (at most 60).
     #[arg(long, default_value_t = 5.0, requires = "record")]
     pub seconds: f32,
-    /// Scene to open in the sandbox or screenshot.
-    #[arg(long, value_parser = parse_scene, default_value = "tank")]
+    /// Built-in scene to open in the sandbox or screenshot: tank, dam_break, still, slosh or
+    /// float.
+    #[arg(long, value_parser = parse_scene, default_value = "tank", conflicts_with = "scene_file")]
     pub scene: SceneKind,
+    /// A scene file to open instead (RON, as `assets/scenes/*.ron`); saved edits reload it.
+    #[arg(long, value_name = "PATH")]
+    pub scene_file: Option<PathBuf>,
     /// Frames to render before the screenshot.
     #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub frames: u32,

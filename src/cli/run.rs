@@ -3,11 +3,11 @@
 use super::{PreconditionerArg, SloshArg, SolverArg, TransferArg, parse_scene};
 use crate::fluid::{
     FluidDiagnostics, FluidGrid, FluidInput, FluidPlugin, FluidSettings, ObstacleBody, Particle,
-    Position, SceneSettings, SloshSettings,
+    Position, SceneFileState, SceneSettings, SceneSource, SloshSettings,
 };
 use crate::sim::scene::{MAX_RESOLUTION, MIN_RESOLUTION};
 use crate::sim::sweep::SweepPath;
-use crate::sim::{CSV_HEADER, SceneConfig, SceneKind, Slosh, StepDiagnostics};
+use crate::sim::{CSV_HEADER, SceneKind, SloshMode, StepDiagnostics};
 use bevy::app::FixedMain;
 use bevy::prelude::*;
 use clap::{Args, ValueEnum};
@@ -21,9 +21,12 @@ use std::time::{Duration, Instant};
 #[derive(Args, Debug, Clone)]
 #[command(allow_negative_numbers = true)]
 pub struct RunArgs {
-    /// Scene: tank, dam_break, still or slosh.
-    #[arg(long, value_parser = parse_scene, default_value = "tank")]
+    /// Built-in scene: tank, dam_break, still, slosh or float.
+    #[arg(long, value_parser = parse_scene, default_value = "tank", conflicts_with = "scene_file")]
     pub scene: SceneKind,
+    /// A scene file (RON, as `assets/scenes/*.ron`) instead of a built-in scene.
+    #[arg(long, value_name = "PATH")]
+    pub scene_file: Option<PathBuf>,
     /// Cells across the tank height, 8 to 800 (default: the scene's own).
     #[arg(long)]
     pub res: Option<u32>,
@@ -62,15 +65,20 @@ pub struct RunArgs {
     /// Grid-to-particle transfer.
     #[arg(long, value_enum, default_value_t = TransferArg::Flip)]
     pub transfer: TransferArg,
-    /// Gravity tilt shape (slosh scene).
-    #[arg(long, value_enum, default_value_t = SloshArg::Smooth)]
-    pub slosh_mode: SloshArg,
-    /// Gravity tilt period, s, in [0.05, 1000].
-    #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
-    pub slosh_period: f32,
-    /// Gravity tilt angle, degrees, in [0, 89].
-    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
-    pub slosh_tilt: f32,
+    /// Where the pressure solve puts the free surface: inside its cell (ghost fluid) or at the
+    /// air cell's centre.
+    #[arg(long, value_enum, default_value_t = SurfaceArg::SubCell)]
+    pub surface: SurfaceArg,
+    /// Gravity tilt shape (default: the scene file's, else smooth). Any slosh flag turns the
+    /// tilt on.
+    #[arg(long, value_enum)]
+    pub slosh_mode: Option<SloshArg>,
+    /// Gravity tilt period, s, in [0.05, 1000] (default: the scene file's, else 2).
+    #[arg(long, allow_hyphen_values = true)]
+    pub slosh_period: Option<f32>,
+    /// Gravity tilt angle, degrees, in [0, 89] (default: the scene file's, else 10).
+    #[arg(long, allow_hyphen_values = true)]
+    pub slosh_tilt: Option<f32>,
     /// Move the scene's first obstacle along a scripted path, through the same input the mouse
     /// drag uses.
     #[arg(long, value_enum, default_value_t = ObstaclePath::Still)]
@@ -90,6 +98,15 @@ pub struct RunArgs {
     /// Fault injection for tests: write NaN into one particle's position before this step.
     #[arg(long, hide = true, value_name = "STEP")]
     pub inject_nan_at: Option<u64>,
+}
+
+/// `--surface`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SurfaceArg {
+    /// Where the density falls to half the rest density (ghost fluid).
+    SubCell,
+    /// At the centre of the first air cell.
+    Cell,
 }
 
 /// How the obstacle moves in a headless run.
@@ -151,6 +168,36 @@ fn check_f32(flag: &str, value: f32, lo: f32, hi: f32) -> Result<(), String> {
     }
 }
 
+/// Slosh flags given on the command line, applied over the scene file's.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SloshOverride {
+    /// `--slosh-mode`.
+    pub mode: Option<SloshMode>,
+    /// `--slosh-period`.
+    pub period: Option<f32>,
+    /// `--slosh-tilt`.
+    pub tilt: Option<f32>,
+}
+
+impl SloshOverride {
+    /// `slosh` with the given flags applied (any flag turns the tilt on).
+    pub fn apply(&self, slosh: &mut SloshSettings) {
+        if *self == Self::default() {
+            return;
+        }
+        slosh.enabled = true;
+        if let Some(m) = self.mode {
+            slosh.switch = m == SloshMode::Switch;
+        }
+        if let Some(p) = self.period {
+            slosh.period = p;
+        }
+        if let Some(t) = self.tilt {
+            slosh.tilt_degrees = t;
+        }
+    }
+}
+
 /// The checked settings of one run.
 #[derive(Clone, Debug)]
 pub struct RunPlan {
@@ -158,8 +205,8 @@ pub struct RunPlan {
     pub fluid: FluidSettings,
     /// Scene and resolution.
     pub scene: SceneSettings,
-    /// Gravity tilt.
-    pub slosh: SloshSettings,
+    /// Slosh flags over the scene's own.
+    pub slosh: SloshOverride,
     /// Steps to run.
     pub steps: u64,
     /// The obstacle's scripted speed, if it sweeps.
@@ -203,8 +250,12 @@ impl RunArgs {
         {
             return Err(bad("separation", n, "a whole number of passes in [0, 100]"));
         }
-        check_f32("slosh-period", self.slosh_period, 0.05, 1000.0)?;
-        check_f32("slosh-tilt", self.slosh_tilt, 0.0, 89.0)?;
+        if let Some(p) = self.slosh_period {
+            check_f32("slosh-period", p, 0.05, 1000.0)?;
+        }
+        if let Some(t) = self.slosh_tilt {
+            check_f32("slosh-tilt", t, 0.0, 89.0)?;
+        }
         let sweep_speed = match (self.obstacle_path, self.obstacle_speed) {
             (ObstaclePath::Sweep, speed) => {
                 let v = speed.unwrap_or(4.0);
@@ -220,23 +271,15 @@ impl RunArgs {
             }
             (ObstaclePath::Still, None) => None,
         };
-        let slosh = Slosh {
-            mode: self.slosh_mode.into(),
-            period: self.slosh_period,
-            tilt_degrees: self.slosh_tilt,
+        let source = match &self.scene_file {
+            Some(path) => {
+                if !path.is_file() {
+                    return Err(format!("--scene-file {}: no such file", path.display()));
+                }
+                SceneSource::File(path.clone())
+            }
+            None => SceneSource::Builtin(self.scene),
         };
-        let config = SceneConfig {
-            kind: self.scene,
-            resolution: self.res,
-            slosh,
-        };
-        let scene = config.build().map_err(|e| format!("--res/--slosh: {e}"))?;
-        if sweep_speed.is_some() && scene.obstacles.is_empty() {
-            return Err(format!(
-                "--obstacle-path sweep: scene {} has no obstacle to move",
-                self.scene
-            ));
-        }
         let defaults = FluidSettings::default();
         let fluid = FluidSettings {
             flip_ratio: self.flip_ratio,
@@ -247,6 +290,7 @@ impl RunArgs {
             tolerance: self.tolerance,
             max_cfl: self.max_cfl.unwrap_or(defaults.max_cfl),
             separation_iterations: self.separation.unwrap_or(defaults.separation_iterations),
+            sub_cell_surface: self.surface == SurfaceArg::SubCell,
             ..defaults
         };
         let steps = match (self.steps, self.seconds) {
@@ -268,19 +312,17 @@ impl RunArgs {
         if let Some(path) = &self.csv {
             check_csv_path(path, self.force)?;
         }
-        let sloshing = SloshSettings {
-            enabled: self.scene == SceneKind::Slosh,
-            switch: slosh.mode == crate::sim::SloshMode::Switch,
-            period: slosh.period,
-            tilt_degrees: slosh.tilt_degrees,
-        };
         Ok(RunPlan {
             fluid,
             scene: SceneSettings {
-                scene: self.scene,
-                resolution: scene.resolution,
+                scene: source,
+                resolution: self.res,
             },
-            slosh: sloshing,
+            slosh: SloshOverride {
+                mode: self.slosh_mode.map(Into::into),
+                period: self.slosh_period,
+                tilt: self.slosh_tilt,
+            },
             steps,
             sweep_speed,
         })
@@ -323,25 +365,31 @@ fn partial_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.partial"))
 }
 
-/// A headless app running [`FluidPlugin`] with these settings at time step `dt`.
+/// A headless app running [`FluidPlugin`] with these settings at time step `dt`, its scene file
+/// loaded (not yet built: that is the first step's first stage).
 pub fn headless_app(
     fluid: FluidSettings,
     scene: SceneSettings,
     slosh: SloshSettings,
     dt: f64,
-) -> App {
+) -> Result<App, String> {
     headless_app_on(fluid, scene, slosh, dt, None)
 }
 
-/// [`headless_app`] with a compute pool of `threads` (one per core when `None`).
+/// [`headless_app`] with a compute pool of `threads` (one per core when `None`). The scene
+/// file's own gravity and sloshing replace `fluid.gravity` and `slosh` when it loads.
 pub fn headless_app_on(
     fluid: FluidSettings,
     scene: SceneSettings,
     slosh: SloshSettings,
     dt: f64,
     threads: Option<usize>,
-) -> App {
+) -> Result<App, String> {
     let mut app = App::new();
+    if let SceneSource::File(path) = &scene.scene {
+        crate::scene_file::register_scene_dir(&mut app, path)
+            .map_err(|e| format!("--scene-file {e}"))?;
+    }
     app.add_plugins((
         MinimalPlugins.set(crate::fluid::task_pool_plugin_with(threads)),
         FluidPlugin::default(),
@@ -352,7 +400,8 @@ pub fn headless_app_on(
     .insert_resource(slosh);
     app.finish();
     app.cleanup();
-    app
+    crate::fluid::wait_for_scene(&mut app, Duration::from_secs(30))?;
+    Ok(app)
 }
 
 /// Drives the first obstacle along a [`SweepPath`] through [`FluidInput`], as the mouse does.
@@ -392,6 +441,31 @@ impl SweepDriver {
 /// Runs the simulation, writing the CSV as it goes.
 pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
     let plan = args.settings().map_err(RunError::Usage)?;
+    let mut app = headless_app_on(
+        plan.fluid.clone(),
+        plan.scene.clone(),
+        SloshSettings::default(),
+        args.dt,
+        args.threads,
+    )
+    .map_err(RunError::Usage)?;
+    let spec = app
+        .world()
+        .resource::<SceneFileState>()
+        .spec
+        .clone()
+        .ok_or_else(|| RunError::Usage(format!("scene {}: not loaded", plan.scene.scene)))?;
+    let scene = spec
+        .build(plan.scene.resolution)
+        .map_err(|e| RunError::Usage(format!("{}: {e}", plan.scene.scene)))?;
+    if plan.sweep_speed.is_some() && scene.obstacles.is_empty() {
+        return Err(RunError::Usage(format!(
+            "--obstacle-path sweep: scene {} has no obstacle to move",
+            plan.scene.scene
+        )));
+    }
+    plan.slosh
+        .apply(&mut app.world_mut().resource_mut::<SloshSettings>());
     let mut csv = match &args.csv {
         Some(path) => {
             let partial = partial_path(path);
@@ -404,7 +478,6 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
         }
         None => None,
     };
-    let mut app = headless_app_on(plan.fluid, plan.scene, plan.slosh, args.dt, args.threads);
     let mut sweep = None;
     let bar = ProgressBar::new(plan.steps);
     bar.set_style(

@@ -1,7 +1,7 @@
 //! The step's measurements as a resource, with a short history for the panel's plots.
 
 use super::stages::{ParticleQuery, particle_slices};
-use super::{FluidGrid, FluidSystems, SimClock, StepControl, SubstepPlan};
+use super::{FluidGrid, FluidSystems, ObstacleBody, SimClock, StepControl, SubstepPlan};
 use crate::sim::{StepDiagnostics, diagnostics};
 use bevy::prelude::*;
 use std::collections::VecDeque;
@@ -33,7 +33,7 @@ fn diagnose(
     mut clock: ResMut<SimClock>,
     mut plan: ResMut<SubstepPlan>,
     mut control: ResMut<StepControl>,
-    time: Res<Time<Fixed>>,
+    (time, obstacles): (Res<Time<Fixed>>, Query<&ObstacleBody>),
     mut out: ResMut<FluidDiagnostics>,
 ) {
     let t = Instant::now();
@@ -58,6 +58,11 @@ fn diagnose(
     d.leaks = plan.leaks.total();
     d.tunnelled = plan.leaks.tunnelled;
     d.non_finite = plan.non_finite;
+    d.body = obstacles
+        .iter()
+        .map(|o| o.0)
+        .find(|o| o.density().is_some())
+        .map(|o| diagnostics::read_body(&state.grid, &o));
     if clock.steps == 1 {
         out.total_leaks = 0;
         out.total_non_finite = 0;

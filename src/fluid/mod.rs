@@ -6,7 +6,8 @@
 //! ```text
 //! FixedUpdate:   FluidSystems::ApplyInput → Prepare → Step → Diagnose
 //! FluidSubstep:  FluidSubstepSystems::Integrate → Sort → Separate → Collide → ToGrid
-//!                → Density → Project → ToParticles → Cull   (run n times by Step, n from CFL)
+//!                → Density → Project → Couple → ToParticles → Cull
+//!                (run n times by Step, n from CFL)
 //! ```
 //!
 //! one small system per stage, each calling the matching [`crate::sim::step`] function on the
@@ -19,16 +20,19 @@
 mod components;
 mod diagnostics;
 mod input;
+mod save;
 mod scene;
 mod settings;
 mod stages;
 
 pub use components::{AffineVelocity, ObstacleBody, Particle, Position, Velocity};
 pub use diagnostics::{FluidDiagnostics, HISTORY_LEN};
-pub use input::{EraseRequest, FluidInput, SpawnRequest};
-pub use scene::{FluidGrid, SimClock, reload_scene};
+pub use input::{BodyRequest, EraseRequest, FluidInput, SpawnRequest, WallEdit};
+pub use save::{SaveOutcome, SaveRequest, current_spec};
+pub use scene::{FluidGrid, LoadedScene, SceneFileState, SimClock, reload_scene, wait_for_scene};
 pub use settings::{
-    FluidMessages, FluidSettings, MAX_PARTICLE_CAP, SceneSettings, SloshSettings, StepControl,
+    FluidMessages, FluidSettings, MAX_PARTICLE_CAP, SceneSettings, SceneSource, SloshSettings,
+    StepControl,
 };
 pub use stages::{ActiveParams, SubstepPlan, particle_slices};
 
@@ -68,6 +72,8 @@ pub enum FluidSubstepSystems {
     Density,
     /// Pressure projection.
     Project,
+    /// The pressure and gravity on free bodies (two-way coupling).
+    Couple,
     /// Grid → particles.
     ToParticles,
     /// Remove particles that went non-finite, before anything reads them.
@@ -134,12 +140,14 @@ impl Plugin for FluidPlugin {
                     FluidSubstepSystems::ToGrid,
                     FluidSubstepSystems::Density,
                     FluidSubstepSystems::Project,
+                    FluidSubstepSystems::Couple,
                     FluidSubstepSystems::ToParticles,
                     FluidSubstepSystems::Cull,
                 )
                     .chain(),
             );
         scene::plugin(app);
+        save::plugin(app);
         input::plugin(app);
         stages::plugin(app);
         diagnostics::plugin(app);

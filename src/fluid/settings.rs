@@ -32,6 +32,9 @@ pub struct FluidSettings {
     pub separation_iterations: u32,
     /// Drift (volume) compensation in the pressure solve. Default: `true`.
     pub drift_compensation: bool,
+    /// Place the free surface inside its cell (ghost fluid) rather than at the air cell's
+    /// centre. Default: `true`.
+    pub sub_cell_surface: bool,
     /// Run transfers and projection; off, particles only fall and collide. Default: `true`.
     pub fluid_solve: bool,
     /// Run separation and obstacle collisions; off, particles are only kept in the tank.
@@ -61,6 +64,7 @@ impl Default for FluidSettings {
             tolerance: p.tolerance,
             separation_iterations: p.separation_iterations,
             drift_compensation: p.drift_compensation,
+            sub_cell_surface: p.sub_cell_surface,
             fluid_solve: true,
             collisions: true,
             gravity: sim::params::STANDARD_GRAVITY,
@@ -162,6 +166,7 @@ impl FluidSettings {
                 &mut notes,
             ),
             drift_compensation: self.drift_compensation,
+            sub_cell_surface: self.sub_cell_surface,
             drift_stiffness: d.drift_stiffness,
             max_cfl: clamp_f32("max CFL", self.max_cfl, 0.1, 100.0, d.max_cfl, &mut notes),
             max_substeps: clamp_u32("max sub-steps", self.max_substeps, 1, 100, &mut notes),
@@ -185,22 +190,57 @@ impl FluidSettings {
     }
 }
 
-/// Which scene is loaded; changing it (or [`SceneSettings::resolution`]) rebuilds the scene.
-#[derive(Resource, Reflect, Clone, Debug, PartialEq)]
-#[reflect(Resource)]
-pub struct SceneSettings {
-    /// The scene. Default: `SceneKind::Tank`.
-    #[reflect(ignore)]
-    pub scene: SceneKind,
-    /// Cells across the tank height; clamped to [8, 800]. Default: `100`.
-    pub resolution: u32,
+/// Where a scene comes from.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub enum SceneSource {
+    /// A built-in scene (`assets/scenes/<name>.ron`, compiled in).
+    Builtin(SceneKind),
+    /// A scene file; its folder must have been registered at start-up
+    /// ([`crate::scene_file::register_scene_dir`]).
+    File(std::path::PathBuf),
 }
 
-impl Default for SceneSettings {
+impl Default for SceneSource {
     fn default() -> Self {
+        SceneSource::Builtin(SceneKind::Tank)
+    }
+}
+
+impl std::fmt::Display for SceneSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SceneSource::Builtin(kind) => write!(f, "{kind}"),
+            SceneSource::File(path) => write!(f, "{}", path.display()),
+        }
+    }
+}
+
+/// Which scene is loaded; changing it (or [`SceneSettings::resolution`]) rebuilds the scene.
+#[derive(Resource, Reflect, Clone, Debug, PartialEq, Default)]
+#[reflect(Resource)]
+pub struct SceneSettings {
+    /// The scene. Default: the built-in `tank`.
+    #[reflect(ignore)]
+    pub scene: SceneSource,
+    /// Cells across the tank height, clamped to [8, 800]; `None` for the scene file's own.
+    /// Default: `None`.
+    pub resolution: Option<u32>,
+}
+
+impl SceneSettings {
+    /// A built-in scene at `resolution` (`None`: its own).
+    pub fn builtin(kind: SceneKind, resolution: Option<u32>) -> Self {
         Self {
-            scene: SceneKind::Tank,
-            resolution: SceneKind::Tank.default_resolution(),
+            scene: SceneSource::Builtin(kind),
+            resolution,
+        }
+    }
+
+    /// The built-in scene, if this is one.
+    pub fn kind(&self) -> Option<SceneKind> {
+        match self.scene {
+            SceneSource::Builtin(kind) => Some(kind),
+            SceneSource::File(_) => None,
         }
     }
 }
@@ -209,7 +249,7 @@ impl Default for SceneSettings {
 #[derive(Resource, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Resource)]
 pub struct SloshSettings {
-    /// Whether gravity tilts. Default: `false` (on in the `slosh` scene).
+    /// Whether gravity tilts. Default: `false` (a scene file with `slosh` turns it on).
     pub enabled: bool,
     /// Square-wave tilt (the seed's abrupt flip) instead of a sinusoid. Default: `false`.
     pub switch: bool,

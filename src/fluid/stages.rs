@@ -36,6 +36,7 @@ pub(super) fn plugin(app: &mut App) {
     .add_systems(FluidSubstep, to_grid.in_set(FluidSubstepSystems::ToGrid))
     .add_systems(FluidSubstep, density.in_set(FluidSubstepSystems::Density))
     .add_systems(FluidSubstep, project.in_set(FluidSubstepSystems::Project))
+    .add_systems(FluidSubstep, couple.in_set(FluidSubstepSystems::Couple))
     .add_systems(
         FluidSubstep,
         to_particles.in_set(FluidSubstepSystems::ToParticles),
@@ -339,6 +340,24 @@ fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: Res
     let stats = step::project(&mut grid.0, &active.0, plan.current.dt, &TaskPoolExecutor);
     plan.iterations += stats.iterations;
     plan.last = stats;
+    plan.times.project += elapsed_ms(t);
+}
+
+fn couple(
+    grid: Res<FluidGrid>,
+    mut obstacles: Query<&mut ObstacleBody>,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+) {
+    let t = Instant::now();
+    let mut bodies: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
+    if bodies.iter().all(|o| o.density().is_none()) {
+        return;
+    }
+    step::couple(&grid.0, &mut bodies, &active.0, plan.current.dt);
+    for (mut body, moved) in obstacles.iter_mut().zip(bodies) {
+        body.0 = moved;
+    }
     plan.times.project += elapsed_ms(t);
 }
 

@@ -7,6 +7,7 @@
 pub mod holes;
 mod liquid;
 mod particles;
+mod walls;
 
 pub use liquid::{LiquidMaterial, SplatCamera, SplatMaterial};
 pub use particles::{ParticleMaterial, water_color};
@@ -27,6 +28,7 @@ const DISC_SIZE: u32 = 32;
 pub(crate) fn plugin(app: &mut App) {
     particles::plugin(app);
     liquid::plugin(app);
+    walls::plugin(app);
     app.init_resource::<RenderSettings>()
         .init_resource::<PanelWidth>()
         .add_systems(Startup, (make_disc_image, spawn_camera, spawn_overlay))
@@ -208,15 +210,22 @@ fn fit_camera(
 
 fn sync_obstacles(
     mut commands: Commands,
-    added: Query<Entity, Added<ObstacleBody>>,
+    added: Query<(Entity, &ObstacleBody), Added<ObstacleBody>>,
     mut obstacles: Query<(&ObstacleBody, &mut Transform)>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<ColorMaterial>>,
 ) {
-    for e in &added {
+    for (e, body) in &added {
+        let kind = body.0.kind;
+        // Hand-moved obstacles orange, fixed ones stone, free bodies the yellow of pine.
+        let colour = match kind {
+            crate::sim::BodyKind::Draggable => Color::srgb(0.95, 0.45, 0.15),
+            crate::sim::BodyKind::Static => Color::srgb(0.62, 0.58, 0.52),
+            crate::sim::BodyKind::Free { .. } => Color::srgb(0.93, 0.78, 0.42),
+        };
         commands.entity(e).insert((
             Mesh2d(meshes.add(Circle::new(1.0))),
-            MeshMaterial2d(materials.add(Color::srgb(0.95, 0.45, 0.15))),
+            MeshMaterial2d(materials.add(colour)),
             Transform::default(),
         ));
     }

@@ -7,28 +7,66 @@
 //! faces around them carry the obstacle's velocity, so the projection sees a moving wall and the
 //! obstacle pushes water. (Müller's #18 demo only sets face velocities and leaves obstacle cells
 //! fluid, so water flows through the obstacle in the pressure solve.)
+//!
+//! The user's walls ([`Walls`]) are solid cells: on the grid they join the border, on the
+//! particles they stop a centre one radius short of their faces, along its path, so a fast
+//! particle stops at the first wall it meets instead of jumping a thin one.
 
-use super::MacGrid;
+use super::{MacGrid, Walls};
 use glam::Vec2;
+
+/// How an obstacle moves.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum BodyKind {
+    /// Fixed where the scene puts it.
+    Static,
+    /// Moved by the mouse (and scripted sweeps); at rest otherwise.
+    #[default]
+    Draggable,
+    /// Moved by the water, gravity and contact ([`super::bodies`]).
+    Free {
+        /// Density, kg/m³ (water is 1000).
+        density: f32,
+    },
+}
 
 /// A circular solid that moves with a given velocity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Obstacle {
     /// Centre, m.
     pub position: Vec2,
-    /// Velocity, m/s (from the mouse drag in the sandbox).
+    /// Velocity, m/s (from the mouse drag in the sandbox, or the water for a free body).
     pub velocity: Vec2,
     /// Radius, m.
     pub radius: f32,
+    /// How it moves.
+    pub kind: BodyKind,
 }
 
 impl Obstacle {
-    /// An obstacle at rest.
+    /// A draggable obstacle at rest.
     pub fn at_rest(position: Vec2, radius: f32) -> Self {
         Self {
             position,
             velocity: Vec2::ZERO,
             radius,
+            kind: BodyKind::Draggable,
+        }
+    }
+
+    /// A free body of `density` kg/m³ at rest.
+    pub fn free(position: Vec2, radius: f32, density: f32) -> Self {
+        Self {
+            kind: BodyKind::Free { density },
+            ..Self::at_rest(position, radius)
+        }
+    }
+
+    /// The density of a free body; `None` for one moved by hand or fixed.
+    pub fn density(&self) -> Option<f32> {
+        match self.kind {
+            BodyKind::Free { density } => Some(density),
+            _ => None,
         }
     }
 }
@@ -62,18 +100,15 @@ impl Tank {
     }
 }
 
-/// Moves obstacles by their velocity over `dt`, keeping them inside the tank interior.
-pub fn advance_obstacles(obstacles: &mut [Obstacle], grid: &MacGrid, dt: f32) {
-    for o in obstacles {
-        let lo = grid.interior_min() + Vec2::splat(o.radius);
-        let hi = (grid.interior_max() - Vec2::splat(o.radius)).max(lo);
-        o.position = (o.position + o.velocity * dt).clamp(lo, hi);
-    }
-}
-
-/// Marks the tank walls and every obstacle solid on the grid, with the obstacles' velocities.
-pub fn mark_solids(grid: &mut MacGrid, obstacles: &[Obstacle]) {
+/// Marks the tank walls, the user's walls and every obstacle solid on the grid, with the
+/// obstacles' velocities.
+pub fn mark_solids(grid: &mut MacGrid, obstacles: &[Obstacle], walls: &Walls) {
     grid.reset_solids();
+    if walls.any() && walls.cells.len() == grid.solid.len() {
+        for (s, &w) in grid.solid.iter_mut().zip(&walls.cells) {
+            *s |= w;
+        }
+    }
     for o in obstacles {
         grid.mark_solid_circle(o.position, o.radius, o.velocity);
     }
@@ -169,13 +204,19 @@ fn crossed_disk(a: Vec2, b: Vec2, r: f32, margin: f32) -> bool {
     entry.dot(b) < 0.0
 }
 
-/// Resolves particle collisions with obstacles and the tank walls, and counts what it had to
-/// repair ([`LeakCount`]).
+/// Resolves particle collisions with obstacles, the user's walls and the tank walls, and counts
+/// what it had to repair ([`LeakCount`]).
 ///
 /// Obstacles first, then walls, twice, so a particle squeezed between an obstacle and a wall
 /// ends at the best place available; anything still inside a solid is counted as unresolved.
-/// Detection always uses `detect` (every obstacle); correction uses `obstacles`, which is empty
-/// when collisions are switched off, so that mode's leaks are counted too.
+/// Detection always uses `detect` (every obstacle) and `walls`; correction uses `obstacles`,
+/// which is empty when collisions are switched off (and then `fix_walls` is false), so that
+/// mode's leaks are counted too.
+///
+/// A path into the user's walls is cut where it first enters one (continuous collision), so a
+/// particle the step carries several cells stops at the first wall face instead of jumping a
+/// thin wall. What is counted as tunnelled is the particle's *net* motion over the sub-step: it
+/// started on one side of a wall and ends on the other, whatever moved it there.
 ///
 /// The walls always clamp positions, but stop the velocity into them only when `stop_at_walls`
 /// is set (no grid solve). With the grid solve on, the wall faces already enforce
@@ -187,7 +228,7 @@ fn crossed_disk(a: Vec2, b: Vec2, r: f32, margin: f32) -> bool {
 /// and counts them.
 #[expect(
     clippy::too_many_arguments,
-    reason = "positions, velocities, the motion, two obstacle sets, the tank and two flags"
+    reason = "positions, velocities, the motion, two obstacle sets, the walls, the tank and flags"
 )]
 pub fn collide_particles(
     positions: &mut [Vec2],
@@ -195,13 +236,16 @@ pub fn collide_particles(
     motion: SubstepMotion,
     detect: &[Obstacle],
     obstacles: &[Obstacle],
+    walls: (&Walls, bool),
     tank: Tank,
     radius: f32,
     stop_at_walls: bool,
 ) -> LeakCount {
+    let (walls, fix_walls) = walls;
     let mut count = LeakCount::default();
     let beyond = Vec2::splat(motion.escape.max(radius + tank.wall));
-    let walls = (tank.min - beyond, tank.max + beyond);
+    let limits = (tank.min - beyond, tank.max + beyond);
+    let wall_margin = radius.max(0.0);
     for (k, (p, v)) in positions.iter_mut().zip(velocities.iter_mut()).enumerate() {
         if !p.is_finite() || !v.is_finite() {
             continue;
@@ -211,7 +255,7 @@ pub fn collide_particles(
             Some(&s) => s,
             None => *p - (*v - motion.dv) * motion.dt,
         };
-        let escaped = p.cmplt(walls.0).any() || p.cmpgt(walls.1).any();
+        let escaped = p.cmplt(limits.0).any() || p.cmpgt(limits.1).any();
         // A particle already inside an obstacle at the start was left there by the last
         // correction, which counted it as unresolved; only new crossings are counted here.
         let tunnelled = detect.iter().any(|o| {
@@ -219,17 +263,26 @@ pub fn collide_particles(
             crossed_disk(before, *p - o.position, o.radius, radius.max(0.0))
         });
         count.escaped += escaped as usize;
-        count.tunnelled += (tunnelled && !escaped) as usize;
 
-        // Most particles touch nothing: inside the tank and out of every obstacle's reach, the
-        // passes below would leave them as they are and find no leak, so they are skipped.
+        // Most particles touch nothing: inside the tank, clear of the user's walls and out of
+        // every obstacle's reach, the passes below would leave them as they are and find no
+        // leak, so they are skipped.
         let far = |o: &Obstacle| (*p - o.position).length_squared() >= (o.radius + radius).powi(2);
-        if p.cmpge(tank.min).all()
+        let near_walls = walls.any() && walls.near(start, *p);
+        if !near_walls
+            && p.cmpge(tank.min).all()
             && p.cmple(tank.max).all()
             && obstacles.iter().all(far)
             && detect.iter().all(far)
         {
+            count.tunnelled += (tunnelled && !escaped) as usize;
             continue;
+        }
+        if near_walls && fix_walls {
+            // Stop at the first wall on the way.
+            if let Some(q) = walls.first_free_before_wall(start, *p) {
+                *p = q;
+            }
         }
         for _ in 0..2 {
             for o in obstacles {
@@ -249,6 +302,18 @@ pub fn collide_particles(
                     *v += (on - vn) * n;
                 }
             }
+            if near_walls && fix_walls {
+                let before = *p;
+                walls.push_out(p, radius);
+                if stop_at_walls {
+                    if before.x != p.x {
+                        v.x = 0.0;
+                    }
+                    if before.y != p.y {
+                        v.y = 0.0;
+                    }
+                }
+            }
             let clamped = p.clamp(tank.min, tank.max);
             if stop_at_walls {
                 if clamped.x != p.x {
@@ -260,15 +325,50 @@ pub fn collide_particles(
             }
             *p = clamped;
         }
-        count.unresolved += is_leak(*p, detect, tank) as usize;
+        slide_out_of_squeeze(p, obstacles, tank, radius);
+        if fix_walls && walls.any() {
+            walls.escape_squeeze(p, obstacles, (tank.min, tank.max), radius);
+        }
+        let through_wall = near_walls && walls.crossed(start, *p, wall_margin);
+        count.tunnelled += ((tunnelled || through_wall) && !escaped) as usize;
+        count.unresolved += is_leak(*p, detect, walls, tank) as usize;
     }
     count
 }
 
-/// Whether a particle centre is inside an obstacle or outside the tank (a small slack absorbs
-/// float rounding of the surface projection).
+/// A particle the passes left inside an obstacle while against a tank wall (a body resting on
+/// the floor squeezes the particles under it) slides along that wall to where the obstacle
+/// leaves room, on the side of the obstacle it was on.
+fn slide_out_of_squeeze(p: &mut Vec2, obstacles: &[Obstacle], tank: Tank, radius: f32) {
+    for o in obstacles {
+        let reach = o.radius + radius;
+        if (*p - o.position).length_squared() >= reach * reach - 1e-9 {
+            continue;
+        }
+        for axis in 0..2 {
+            let other = 1 - axis;
+            for bound in [tank.min[axis], tank.max[axis]] {
+                if (p[axis] - bound).abs() > 1e-6 {
+                    continue;
+                }
+                let off = bound - o.position[axis];
+                let half = (reach * reach - off * off).max(0.0).sqrt() * (1.0 + 1e-4);
+                let side = if p[other] >= o.position[other] {
+                    1.0
+                } else {
+                    -1.0
+                };
+                p[other] =
+                    (o.position[other] + side * half).clamp(tank.min[other], tank.max[other]);
+            }
+        }
+    }
+}
+
+/// Whether a particle centre is inside an obstacle or a wall, or outside the tank (a small slack
+/// absorbs float rounding of the surface projection).
 #[inline]
-pub fn is_leak(p: Vec2, obstacles: &[Obstacle], tank: Tank) -> bool {
+pub fn is_leak(p: Vec2, obstacles: &[Obstacle], walls: &Walls, tank: Tank) -> bool {
     let slack = 1e-5;
     p.x < tank.min.x - slack
         || p.y < tank.min.y - slack
@@ -277,6 +377,7 @@ pub fn is_leak(p: Vec2, obstacles: &[Obstacle], tank: Tank) -> bool {
         || obstacles
             .iter()
             .any(|o| p.distance(o.position) < o.radius - slack)
+        || (walls.any() && walls.contains_deeper_than(p, slack))
 }
 
 #[cfg(test)]
@@ -294,6 +395,7 @@ mod tests {
             position: Vec2::splat(5.0),
             velocity: Vec2::new(2.0, 0.0),
             radius: 1.0,
+            kind: BodyKind::Draggable,
         };
         let mut p = [Vec2::new(5.5, 5.0)];
         let mut v = [Vec2::new(0.0, 1.0)];
@@ -303,6 +405,7 @@ mod tests {
             SubstepMotion::default(),
             &[o],
             &[o],
+            (&Walls::default(), true),
             tank,
             0.1,
             false,
@@ -311,7 +414,7 @@ mod tests {
         assert_eq!(leaks.total(), 0);
         assert!((p[0].distance(o.position) - 1.1).abs() < 1e-5);
         assert!((v[0] - Vec2::new(2.0, 1.0)).length() < 1e-6, "v = {}", v[0]);
-        assert!(!is_leak(p[0], &[o], tank));
+        assert!(!is_leak(p[0], &[o], &Walls::default(), tank));
     }
 
     #[test]
@@ -330,6 +433,7 @@ mod tests {
                 SubstepMotion::default(),
                 &[],
                 &[],
+                (&Walls::default(), true),
                 tank,
                 0.0,
                 stop,

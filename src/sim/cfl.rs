@@ -87,6 +87,7 @@ pub fn obstacle_substeps(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::BodyKind;
 
     #[test]
     fn fast_obstacle_splits_the_step_by_its_own_size() {
@@ -94,6 +95,7 @@ mod tests {
             position: Vec2::ONE,
             velocity: Vec2::new(4.0, 0.0),
             radius: 0.15,
+            kind: BodyKind::Draggable,
         };
         let dt = 1.0 / 60.0;
         // 4 m/s over 1/60 s is 0.067 m, under 0.6 of 0.15 m: one step.

@@ -108,18 +108,27 @@ pub struct StepDiagnostics {
     pub substeps: u32,
     /// Wall time of the whole step, ms.
     pub step_ms: f32,
+    /// The first free body, if the scene has one ([`BodyReading`]).
+    pub body: Option<BodyReading>,
     /// Per-stage times, ms.
     pub stages: StageTimes,
 }
 
 /// The CSV header, in the column order of [`StepDiagnostics::csv_row`].
-pub const CSV_HEADER: &str = "step,t,particles,kinetic_energy,rms_speed,max_speed,volume_ratio,fluid_cells,div_max,div_rms,solver_iterations,solver_residual,leaks,tunnelled,non_finite,front_x,surface_left,surface_right,substeps,step_ms";
+pub const CSV_HEADER: &str = "step,t,particles,kinetic_energy,rms_speed,max_speed,volume_ratio,fluid_cells,div_max,div_rms,solver_iterations,solver_residual,leaks,tunnelled,non_finite,front_x,surface_left,surface_right,substeps,step_ms,body_x,body_y,body_radius,body_waterline";
 
 impl StepDiagnostics {
     /// One CSV row matching [`CSV_HEADER`].
     pub fn csv_row(&self) -> String {
+        let body = match self.body {
+            Some(b) => format!(
+                "{:.5},{:.5},{:.5},{:.5}",
+                b.centre.x, b.centre.y, b.radius, b.waterline
+            ),
+            None => "nan,nan,nan,nan".to_string(),
+        };
         format!(
-            "{},{:.6},{},{:.6},{:.6},{:.6},{:.6},{},{:.6e},{:.6e},{},{:.6e},{},{},{},{:.5},{:.5},{:.5},{},{:.4}",
+            "{},{:.6},{},{:.6},{:.6},{:.6},{:.6},{},{:.6e},{:.6e},{},{:.6e},{},{},{},{:.5},{:.5},{:.5},{},{:.4},{body}",
             self.step,
             self.t,
             self.particles,
@@ -186,6 +195,40 @@ fn crossing(fa: f32, fb: f32) -> f32 {
         0.5
     } else {
         ((fa - 0.5) / (fa - fb)).clamp(0.0, 1.0)
+    }
+}
+
+/// Where the first free body is, and the water beside it; heights above the floor and
+/// positions from the tank's inner wall, like the surface heights.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BodyReading {
+    /// Centre, m.
+    pub centre: glam::Vec2,
+    /// Radius, m.
+    pub radius: f32,
+    /// The free surface beside the body: the mean of the surface heights two radii to its
+    /// left and right (where there is water), m.
+    pub waterline: f32,
+}
+
+/// Reads `body` against the water of `grid`.
+pub fn read_body(grid: &MacGrid, body: &super::Obstacle) -> BodyReading {
+    let origin = grid.interior_min();
+    let h = grid.cell_size;
+    let column = |x: f32| ((x / h) as usize).clamp(2, grid.nx - 3);
+    let heights: Vec<f32> = [-2.0, 2.0]
+        .iter()
+        .map(|s| surface_height(grid, column(body.position.x + s * body.radius)))
+        .filter(|&y| y > 0.0)
+        .collect();
+    BodyReading {
+        centre: body.position - origin,
+        radius: body.radius,
+        waterline: if heights.is_empty() {
+            0.0
+        } else {
+            heights.iter().sum::<f32>() / heights.len() as f32
+        },
     }
 }
 

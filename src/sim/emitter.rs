@@ -4,18 +4,19 @@
 //! so a burst of `count` particles forms a round blob at rest density; points inside an obstacle
 //! or outside the tank are skipped, and a small jitter breaks the lattice's symmetry.
 
-use super::{Obstacle, Tank};
+use super::{Obstacle, Tank, Walls};
 use glam::Vec2;
 use rand::{Rng, RngExt};
 
 /// Up to `count` positions around `center` at hexagonal spacing for particles of `radius`,
-/// inside `tank` and outside every obstacle. Fewer come back only if the tank has no room.
+/// inside `tank`, outside every obstacle and out of the user's walls. Fewer come back only if
+/// the tank has no room.
 pub fn spawn_blob(
     center: Vec2,
     count: usize,
     radius: f32,
     tank: Tank,
-    obstacles: &[Obstacle],
+    (obstacles, walls): (&[Obstacle], &Walls),
     rng: &mut impl Rng,
 ) -> Vec<Vec2> {
     if count == 0 || radius <= 0.0 || !center.is_finite() {
@@ -24,6 +25,7 @@ pub fn spawn_blob(
     let (dx, dy) = (2.0 * radius, 3f32.sqrt() * radius);
     let free = |p: Vec2| {
         tank.contains(p)
+            && !walls.contains(p)
             && obstacles
                 .iter()
                 .all(|o| p.distance(o.position) >= o.radius + radius)
@@ -89,7 +91,14 @@ mod tests {
         };
         let obstacle = Obstacle::at_rest(Vec2::new(0.5, 0.5), 0.2);
         let mut rng = StdRng::seed_from_u64(7);
-        let blob = spawn_blob(Vec2::new(0.3, 0.5), 500, 0.01, tank, &[obstacle], &mut rng);
+        let blob = spawn_blob(
+            Vec2::new(0.3, 0.5),
+            500,
+            0.01,
+            tank,
+            (&[obstacle], &Walls::default()),
+            &mut rng,
+        );
         assert_eq!(blob.len(), 500);
         assert!(blob.iter().all(|&p| tank.contains(p)));
         assert!(blob.iter().all(|p| p.distance(obstacle.position) >= 0.2));
@@ -110,7 +119,14 @@ mod tests {
             wall: 0.1,
         };
         let mut rng = StdRng::seed_from_u64(1);
-        let blob = spawn_blob(Vec2::splat(0.05), 10_000, 0.01, tank, &[], &mut rng);
+        let blob = spawn_blob(
+            Vec2::splat(0.05),
+            10_000,
+            0.01,
+            tank,
+            (&[], &Walls::default()),
+            &mut rng,
+        );
         assert!(blob.len() < 10_000 && blob.len() > 20, "{}", blob.len());
     }
 

@@ -38,6 +38,7 @@ fn obstacle_pinned_into_a_corner_full_of_water_is_counted() {
         position: Vec2::new(0.35 + h, 0.35 + h),
         velocity: Vec2::new(-30.0, -30.0),
         radius: 0.3,
+        kind: BodyKind::Draggable,
     }];
     let history: Vec<_> = (0..20)
         .map(|_| {
@@ -98,6 +99,7 @@ fn obstacle_jumping_across_water_in_one_step_counts_tunnelling() {
         position: Vec2::new(0.2, 0.3),
         velocity: Vec2::new(90.0, 0.0),
         radius: 0.1,
+        kind: BodyKind::Draggable,
     }];
     let d = *sim.step(1.0 / 60.0);
     assert!(d.tunnelled > 0, "nothing tunnelled: {d:?}");

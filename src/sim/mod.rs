@@ -13,7 +13,8 @@
 //! 4. [`step::to_grid`]: splat velocities onto the MAC faces, type cells ([`transfer`]);
 //! 5. [`step::update_density`]: particles per cell for drift compensation ([`density`]);
 //! 6. [`step::project`]: divergence-free velocity ([`pressure`]: SOR, or PCG with a multigrid or
-//!    MIC(0) preconditioner);
+//!    MIC(0) preconditioner), then [`step::couple`]: its pressure and gravity on the free bodies
+//!    ([`bodies`]);
 //! 7. [`step::to_particles`]: PIC/FLIP blend or APIC back to the particles ([`transfer`]);
 //!    then [`step::cull`] removes (and counts) any particle that went non-finite.
 //!
@@ -23,6 +24,8 @@
 //! [`Simulation`] ties it together for headless use.
 //!
 //! # Accuracy
+//! - The free surface is placed inside its cell, where the particle density falls to half the
+//!   rest density (a ghost-fluid pressure boundary, [`pressure::surface_fraction`]).
 //! - Faces between two air cells are not extrapolated; the grid-to-particle step renormalises
 //!   over faces that touch fluid or solid, as Müller does. Particles at a thin splash see fewer
 //!   faces and fall back on their own velocity.
@@ -35,6 +38,7 @@
 //! - With the grid solve off (a comparison mode), water is a granular pile held up by two
 //!   separation passes; it jitters at about `g·dt` instead of resting.
 
+pub mod bodies;
 pub mod boundary;
 pub mod cfl;
 pub mod density;
@@ -46,24 +50,32 @@ pub mod parallel;
 pub mod params;
 pub mod pressure;
 pub mod scene;
+pub mod scene_spec;
 pub mod separation;
 pub mod simulation;
 pub mod stability;
 pub mod step;
 pub mod sweep;
 pub mod transfer;
+pub mod walls;
 
+#[cfg(test)]
+mod body_tests;
 #[cfg(test)]
 mod fault_tests;
 #[cfg(test)]
 mod physics_tests;
+#[cfg(test)]
+pub(crate) mod test_scenes;
 
-pub use boundary::{Obstacle, Tank};
+pub use boundary::{BodyKind, Obstacle, Tank};
 pub use diagnostics::{CSV_HEADER, StageTimes, StepDiagnostics};
 pub use grid::{CellType, MacGrid};
 pub use params::{FluidParams, ParamError, Preconditioner, PressureSolver, Transfer};
 pub use pressure::{PressureWorkspace, ProjectionStats};
-pub use scene::{Scene, SceneConfig, SceneKind, Slosh, SloshMode};
+pub use scene::{Scene, SceneKind, Slosh, SloshMode};
+pub use scene_spec::{SceneError, SceneSpec};
 pub use separation::ParticleHash;
 pub use simulation::{Simulation, state_hash};
 pub use step::FluidState;
+pub use walls::Walls;

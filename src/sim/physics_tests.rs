@@ -5,15 +5,7 @@ use glam::Vec2;
 
 /// A scene at `resolution`, ready to step.
 pub(super) fn scene(kind: SceneKind, resolution: u32) -> Simulation {
-    Simulation::new(
-        SceneConfig {
-            kind,
-            resolution: Some(resolution),
-            ..Default::default()
-        }
-        .build()
-        .unwrap(),
-    )
+    super::test_scenes::simulation(kind, resolution)
 }
 
 fn run_for(sim: &mut Simulation, seconds: f32, dt: f32) -> Vec<StepDiagnostics> {
@@ -259,7 +251,15 @@ fn stability_matrix_keeps_defaults_bounded_and_flags_bad_settings() {
     use stability::{StabilityCase, run_case, table};
     let rows: Vec<_> = StabilityCase::ALL
         .iter()
-        .map(|&c| run_case(c, 40, 10.0))
+        .map(|&c| {
+            run_case(
+                c,
+                super::test_scenes::spec(SceneKind::Tank)
+                    .build(Some(40))
+                    .unwrap(),
+                10.0,
+            )
+        })
         .collect();
     println!("{}", table(&rows));
     let row = |c: StabilityCase| *rows.iter().find(|r| r.case == c).unwrap();

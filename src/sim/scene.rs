@@ -1,19 +1,22 @@
-//! Scenes as plain data, shared by the sandbox, the CLI and the tests.
+//! Built scenes: the grid size, the particles and the bodies a [`SceneSpec`](super::scene_spec)
+//! lays out, and the names of the built-in scene files.
 //!
 //! Every scene takes a resolution, the number of cells across the tank height; the cell size
 //! follows, and the particle radius is `0.3·h` with hexagonal packing (spacing `2r`, rows `√3·r`
 //! apart, every other row offset by `r`), as in Müller's Ten Minute Physics #18.
 //!
+//! The built-in scenes are files, `assets/scenes/<name>.ron`:
 //! - `tank`: Müller's demo, so the two can be timed side by side: 3 m × 5.377 m, a water block of
 //!   0.6 × 0.8 of the tank, an obstacle of radius 0.15 m at (3, 2). Resolution 100 gives 180×101
 //!   cells and 25,752 particles.
 //! - `dam_break`: a 1 m square column at the left wall of a 6 m × 2 m tank (Martin & Moyce 1952).
 //! - `still`: a 2 m × 1 m tank filled to 0.5 m, at rest.
 //! - `slosh`: a 1 m × 1 m tank filled to 0.5 m whose gravity tilts left and right.
+//! - `float`: the still tank with a disk of half the density of water dropped into it.
 
-use super::params::{ParamError, check, check_range};
-use super::{FluidParams, Obstacle};
-use glam::Vec2;
+use super::params::{ParamError, check_range};
+use super::{FluidParams, Obstacle, Walls};
+use glam::{Mat2, Vec2};
 use std::f32::consts::PI;
 use std::fmt;
 use std::str::FromStr;
@@ -37,15 +40,18 @@ pub enum SceneKind {
     Still,
     /// A tank whose gravity tilts.
     Slosh,
+    /// A disk floating in still water.
+    Float,
 }
 
 impl SceneKind {
     /// All scenes, in the order of the sandbox's number keys.
-    pub const ALL: [SceneKind; 4] = [
+    pub const ALL: [SceneKind; 5] = [
         SceneKind::Tank,
         SceneKind::DamBreak,
         SceneKind::Still,
         SceneKind::Slosh,
+        SceneKind::Float,
     ];
 
     /// The name used on the command line.
@@ -55,17 +61,13 @@ impl SceneKind {
             SceneKind::DamBreak => "dam_break",
             SceneKind::Still => "still",
             SceneKind::Slosh => "slosh",
+            SceneKind::Float => "float",
         }
     }
 
-    /// The resolution a scene uses unless told otherwise.
-    pub fn default_resolution(self) -> u32 {
-        match self {
-            SceneKind::Tank => 100,
-            SceneKind::DamBreak => 64,
-            SceneKind::Still => 50,
-            SceneKind::Slosh => 50,
-        }
+    /// The scene's file name (`assets/scenes/` holds it).
+    pub fn file_name(self) -> String {
+        format!("{}.ron", self.name())
     }
 }
 
@@ -82,7 +84,9 @@ impl FromStr for SceneKind {
             .into_iter()
             .find(|k| k.name() == s || k.name().replace('_', "-") == s)
             .ok_or_else(|| {
-                format!("unknown scene '{s}' (expected one of: tank, dam_break, still, slosh)")
+                format!(
+                    "unknown scene '{s}' (expected one of: tank, dam_break, still, slosh, float)"
+                )
             })
     }
 }
@@ -155,22 +159,11 @@ pub fn resonant_period(width: f32, depth: f32, gravity: f32) -> f32 {
     2.0 * PI / omega
 }
 
-/// What to build.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct SceneConfig {
-    /// Which scene.
-    pub kind: SceneKind,
-    /// Cells across the tank height; `None` for the scene's default.
-    pub resolution: Option<u32>,
-    /// Sloshing settings (used by `slosh`; the sandbox can switch sloshing on in any scene).
-    pub slosh: Slosh,
-}
-
-/// A built scene: grid dimensions, particles, obstacles and the parameters to run it with.
+/// A built scene: grid dimensions, particles, walls, bodies and the parameters to run it with.
 #[derive(Clone, Debug)]
 pub struct Scene {
-    /// Which scene this is.
-    pub kind: SceneKind,
+    /// The scene's name.
+    pub name: String,
     /// Cells across the tank height.
     pub resolution: u32,
     /// Grid cells across and up, including the solid border.
@@ -179,11 +172,23 @@ pub struct Scene {
     pub cell_size: f32,
     /// Particle radius, m.
     pub particle_radius: f32,
-    /// Initial particle positions (velocities start at zero).
+    /// Initial particle positions.
     pub positions: Vec<Vec2>,
-    /// Obstacles.
+    /// Initial particle velocities (zero unless resumed from a snapshot).
+    pub velocities: Vec<Vec2>,
+    /// Initial APIC matrices.
+    pub affine: Vec<Mat2>,
+    /// Pressure the first solve starts from (empty: zero).
+    pub pressure: Vec<f32>,
+    /// Simulated time at the start, s (non-zero when resumed).
+    pub time: f64,
+    /// Steps taken at the start.
+    pub steps: u64,
+    /// Obstacles and bodies.
     pub obstacles: Vec<Obstacle>,
-    /// Solver parameters.
+    /// The user's walls.
+    pub walls: Walls,
+    /// Solver parameters (gravity from the scene).
     pub params: FluidParams,
     /// Time step, s.
     pub dt: f32,
@@ -208,189 +213,32 @@ pub fn hex_block(min: Vec2, max: Vec2, r: f32) -> Vec<Vec2> {
     out
 }
 
-impl SceneConfig {
-    /// The scene, or a message naming what is out of range.
-    pub fn build(&self) -> Result<Scene, ParamError> {
-        let resolution = self.resolution.unwrap_or(self.kind.default_resolution());
-        check(
-            (MIN_RESOLUTION..=MAX_RESOLUTION).contains(&resolution),
-            "resolution",
-            || {
-                format!(
-                    "{resolution} must lie in [{MIN_RESOLUTION}, {MAX_RESOLUTION}] cells across the tank height"
-                )
-            },
-        )?;
-        self.slosh.validate()?;
-        let res = resolution as f32;
-        let params = FluidParams::default();
-        let dt = 1.0 / 60.0;
-        let scene = match self.kind {
-            SceneKind::Tank => {
-                // Müller #18 verbatim: the tank includes its wall cells, the block sits inside them.
-                let (height, width) = (3.0f32, 5.377f32);
-                let h = height / res;
-                let r = RADIUS_PER_CELL * h;
-                let cells = (
-                    (width / h).floor() as usize + 1,
-                    (height / h).floor() as usize + 1,
-                );
-                let (dx, dy) = (2.0 * r, 3f32.sqrt() * r);
-                let num_x = ((0.6 * width - 2.0 * h - 2.0 * r) / dx).floor() as usize;
-                let num_y = ((0.8 * height - 2.0 * h - 2.0 * r) / dy).floor() as usize;
-                let mut positions = Vec::with_capacity(num_x * num_y);
-                for i in 0..num_x {
-                    for j in 0..num_y {
-                        let offset = if j % 2 == 0 { 0.0 } else { r };
-                        positions.push(Vec2::new(
-                            h + r + dx * i as f32 + offset,
-                            h + r + dy * j as f32,
-                        ));
-                    }
-                }
-                let obstacles = vec![Obstacle::at_rest(Vec2::new(3.0, 2.0), 0.15)];
-                Scene {
-                    kind: self.kind,
-                    resolution,
-                    cells,
-                    cell_size: h,
-                    particle_radius: r,
-                    positions,
-                    obstacles,
-                    params,
-                    dt,
-                    slosh: None,
-                }
-            }
-            SceneKind::DamBreak => open_tank(
-                self.kind,
-                resolution,
-                Vec2::new(6.0, 2.0),
-                Vec2::new(1.0, 1.0),
-                params,
-                dt,
-                None,
-            ),
-            SceneKind::Still => open_tank(
-                self.kind,
-                resolution,
-                Vec2::new(2.0, 1.0),
-                Vec2::new(2.0, 0.5),
-                params,
-                dt,
-                None,
-            ),
-            SceneKind::Slosh => open_tank(
-                self.kind,
-                resolution,
-                Vec2::new(1.0, 1.0),
-                Vec2::new(1.0, 0.5),
-                params,
-                dt,
-                Some(self.slosh),
-            ),
-        };
-        Ok(scene)
-    }
-}
-
-/// A tank of interior `size` with a water block of `water` in its lower-left corner.
-fn open_tank(
-    kind: SceneKind,
-    resolution: u32,
-    size: Vec2,
-    water: Vec2,
-    params: FluidParams,
-    dt: f32,
-    slosh: Option<Slosh>,
-) -> Scene {
-    let h = size.y / resolution as f32;
-    let r = RADIUS_PER_CELL * h;
-    let cells = ((size.x / h).round() as usize + 2, resolution as usize + 2);
-    let wall = Vec2::splat(h);
-    let positions = hex_block(wall, wall + water, r);
-    Scene {
-        kind,
-        resolution,
-        cells,
-        cell_size: h,
-        particle_radius: r,
-        positions,
-        obstacles: Vec::new(),
-        params,
-        dt,
-        slosh,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn tank_matches_mullers_demo() {
-        let scene = SceneConfig {
-            kind: SceneKind::Tank,
-            resolution: Some(100),
-            ..Default::default()
-        }
-        .build()
-        .unwrap();
-        assert_eq!(scene.cells, (180, 101));
-        assert_eq!(scene.positions.len(), 25_752);
-        let big = SceneConfig {
-            kind: SceneKind::Tank,
-            resolution: Some(200),
-            ..Default::default()
-        }
-        .build()
-        .unwrap();
+    fn hex_block_packs_at_rest_spacing_inside_its_box() {
+        let r = 0.01;
+        let block = hex_block(Vec2::ZERO, Vec2::new(1.0, 0.5), r);
         assert!(
-            (106_000..108_000).contains(&big.positions.len()),
-            "{}",
-            big.positions.len()
+            block
+                .iter()
+                .all(|p| p.x >= r - 1e-6 && p.x <= 1.0 - r + 1e-6)
         );
+        assert!(
+            block
+                .iter()
+                .all(|p| p.y >= r - 1e-6 && p.y <= 0.5 - r + 1e-6)
+        );
+        // One particle per 2√3·r² of area, less the rim lost to the box edges.
+        let packed = 0.5 / (2.0 * 3f32.sqrt() * r * r);
+        let n = block.len() as f32;
+        assert!(n < packed && n > 0.93 * packed, "{n} vs {packed}");
     }
 
     #[test]
-    fn dam_break_column_is_one_metre_square() {
-        let scene = SceneConfig {
-            kind: SceneKind::DamBreak,
-            resolution: Some(50),
-            ..Default::default()
-        }
-        .build()
-        .unwrap();
-        let h = scene.cell_size;
-        let max = scene.positions.iter().fold(Vec2::ZERO, |m, &p| m.max(p));
-        assert!((max.x + scene.particle_radius - h - 1.0).abs() < 2.0 * scene.particle_radius);
-        assert!((max.y + scene.particle_radius - h - 1.0).abs() < 2.0 * scene.particle_radius);
-        assert_eq!(scene.cells, (152, 52));
-    }
-
-    #[test]
-    fn bad_resolution_and_slosh_are_rejected() {
-        for res in [0, 3, 100_000] {
-            let err = SceneConfig {
-                resolution: Some(res),
-                ..Default::default()
-            }
-            .build()
-            .unwrap_err();
-            assert_eq!(err.field, "resolution");
-        }
-        let slosh = Slosh {
-            period: -1.0,
-            ..Default::default()
-        };
-        assert!(
-            SceneConfig {
-                slosh,
-                ..Default::default()
-            }
-            .build()
-            .is_err()
-        );
+    fn unknown_scene_names_are_refused_and_dashes_accepted() {
         assert!(
             "pool"
                 .parse::<SceneKind>()
@@ -398,6 +246,12 @@ mod tests {
                 .contains("unknown scene")
         );
         assert_eq!("dam-break".parse::<SceneKind>(), Ok(SceneKind::DamBreak));
+        assert_eq!(SceneKind::Float.file_name(), "float.ron");
+        let bad = Slosh {
+            period: -1.0,
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
     }
 
     #[test]

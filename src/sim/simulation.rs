@@ -8,8 +8,8 @@ use super::boundary::LeakCount;
 use super::diagnostics::elapsed_ms;
 use super::parallel::Serial;
 use super::{
-    FluidParams, FluidState, Obstacle, ProjectionStats, Scene, SceneKind, Slosh, StageTimes,
-    StepDiagnostics, diagnostics, step,
+    FluidParams, FluidState, Obstacle, ProjectionStats, Scene, Slosh, StageTimes, StepDiagnostics,
+    diagnostics, step,
 };
 use glam::{Mat2, Vec2};
 use std::time::Instant;
@@ -39,30 +39,40 @@ pub struct Simulation {
     pub steps: u64,
     /// The last step's measurements.
     pub diagnostics: StepDiagnostics,
-    /// Which scene this came from.
-    pub scene: SceneKind,
+    /// The name of the scene this came from.
+    pub scene: String,
     /// The scene's time step, s.
     pub dt: f32,
 }
 
 impl Simulation {
-    /// Sets up a scene with particles at rest.
+    /// Sets up a scene (particles at rest, unless it resumes a snapshot).
     pub fn new(scene: Scene) -> Self {
         let n = scene.positions.len();
-        let state = FluidState::new(scene.cells, scene.cell_size, scene.particle_radius);
+        let mut state = FluidState::new(scene.cells, scene.cell_size, scene.particle_radius);
+        state.walls = scene.walls;
+        if scene.pressure.len() == state.grid.pressure.len() {
+            state.grid.pressure = scene.pressure;
+        }
+        let fill = |mut v: Vec<Vec2>| {
+            v.resize(n, Vec2::ZERO);
+            v
+        };
+        let mut affine = scene.affine;
+        affine.resize(n, Mat2::ZERO);
         let mut sim = Self {
             base_gravity: scene.params.gravity,
             params: scene.params,
             state,
-            velocities: vec![Vec2::ZERO; n],
-            affine: vec![Mat2::ZERO; n],
+            velocities: fill(scene.velocities),
+            affine,
             positions: scene.positions,
             obstacles: scene.obstacles,
             slosh: scene.slosh,
-            time: 0.0,
-            steps: 0,
+            time: scene.time,
+            steps: scene.steps,
             diagnostics: StepDiagnostics::default(),
-            scene: scene.kind,
+            scene: scene.name,
             dt: scene.dt,
         };
         step::update_density(&mut sim.state, &sim.positions, &Serial);
@@ -167,6 +177,7 @@ impl Simulation {
         times.density += elapsed_ms(t);
         let t = Instant::now();
         let stats = step::project(state, params, dt, &Serial);
+        step::couple(state, &mut self.obstacles, params, dt);
         times.project += elapsed_ms(t);
         let t = Instant::now();
         step::to_particles(state, pos, vel, aff, params, &Serial);
@@ -186,6 +197,8 @@ impl Simulation {
         );
         d.step = self.steps;
         d.t = self.time;
+        d.body = super::bodies::first_free(&self.obstacles)
+            .map(|o| diagnostics::read_body(&self.state.grid, o));
         d
     }
 

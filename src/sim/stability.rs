@@ -7,7 +7,7 @@
 //! (volume loss, divergence) rather than corrupt the state silently.
 
 use super::sweep::SweepPath;
-use super::{PressureSolver, SceneConfig, SceneKind, Simulation, StepDiagnostics};
+use super::{PressureSolver, Scene, Simulation, StepDiagnostics};
 
 /// One failure-prone setting.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -83,16 +83,10 @@ pub struct StabilityRow {
     pub step_ms: f32,
 }
 
-/// Runs one case for `seconds` of simulated time at `resolution`.
-pub fn run_case(case: StabilityCase, resolution: u32, seconds: f32) -> StabilityRow {
-    let scene = SceneConfig {
-        kind: SceneKind::Tank,
-        resolution: Some(resolution),
-        ..Default::default()
-    }
-    .build()
-    .expect("valid scene");
-    let mut sim = Simulation::new(scene);
+/// Runs one case for `seconds` of simulated time on `tank` (the `tank` scene at the resolution
+/// wanted; its first obstacle is the one dragged).
+pub fn run_case(case: StabilityCase, tank: Scene, seconds: f32) -> StabilityRow {
+    let mut sim = Simulation::new(tank);
     let mut dt = 1.0 / 60.0;
     let mut drag_speed = 4.0;
     match case {

@@ -12,8 +12,8 @@
 use super::parallel::{Executor, for_chunks2, map_chunks2};
 use super::transfer::SplatBuffers;
 use super::{
-    FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank,
-    boundary, cfl, density, pressure, separation, transfer,
+    FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank, Walls,
+    bodies, boundary, cfl, density, pressure, separation, transfer,
 };
 use glam::{Mat2, Vec2};
 
@@ -26,6 +26,8 @@ pub const WATER_DENSITY: f32 = 1000.0;
 pub struct FluidState {
     /// The MAC grid.
     pub grid: MacGrid,
+    /// The user's walls (solid cells besides the border).
+    pub walls: Walls,
     /// Neighbour search and particle order.
     pub hash: ParticleHash,
     /// Pressure-solve buffers.
@@ -38,7 +40,9 @@ pub struct FluidState {
     pub tank: Tank,
     /// The last projection's figures.
     pub last_projection: ProjectionStats,
-    /// Positions at the start of the sub-step, kept only while the grid solve is off.
+    /// Positions at the start of the sub-step, kept while the grid solve is off or the user has
+    /// built walls (whose continuous collision needs the true path, separation's pushes
+    /// included).
     pub start_positions: Vec<Vec2>,
     /// Whether the APIC matrices were sorted along with the particles last sub-step.
     pub affine_in_order: bool,
@@ -53,6 +57,7 @@ impl FluidState {
         let size = Vec2::new(cells.0 as f32, cells.1 as f32) * cell_size;
         Self {
             hash: ParticleHash::new(size, 2.2 * particle_radius),
+            walls: Walls::new(cells.0, cells.1, cell_size),
             grid,
             pressure: PressureWorkspace::default(),
             splat: SplatBuffers::default(),
@@ -105,8 +110,8 @@ pub fn plan_substeps(
     ))
 }
 
-/// Stage 1: advection with the last projected velocity, then gravity; obstacles move by their
-/// velocity.
+/// Stage 1: advection with the last projected velocity, then gravity; obstacles and bodies move
+/// by their velocity ([`bodies::advance`]).
 ///
 /// Advecting *before* adding gravity matters: the velocity a particle holds here came out of the
 /// last projection and is divergence-free, whereas `v + g·dt` is not. Müller's #18 demo adds
@@ -128,6 +133,9 @@ pub fn integrate(
 ) {
     let dv = params.gravity * dt;
     state.start_positions.clear();
+    if params.fluid_solve && state.walls.any() {
+        state.start_positions.extend_from_slice(positions);
+    }
     if params.fluid_solve {
         for_chunks2(exec, positions, velocities, |_, pos, vel| {
             for (p, v) in pos.iter_mut().zip(vel.iter_mut()) {
@@ -143,7 +151,7 @@ pub fn integrate(
             *p += *v * dt;
         }
     }
-    boundary::advance_obstacles(obstacles, &state.grid, dt);
+    bodies::advance(obstacles, &state.grid, &state.walls, dt);
 }
 
 /// Stage 1½: reorder the particles into hash-cell order (and build the neighbour hash).
@@ -340,11 +348,12 @@ pub fn collide(
             motion,
             obstacles,
             solids,
+            (&state.walls, params.collisions),
             tank,
             reach,
             stop_at_walls,
         );
-        if !kept.is_empty() && dt > 0.0 {
+        if !params.fluid_solve && !kept.is_empty() && dt > 0.0 {
             // Corrections may only take energy out: the implied velocity is capped at the speed
             // the particle had, or deep overlaps in a pile would be shot apart.
             for ((v, p), p0) in vel.iter_mut().zip(pos.iter()).zip(kept) {
@@ -354,7 +363,7 @@ pub fn collide(
         }
         count
     });
-    boundary::mark_solids(&mut state.grid, obstacles);
+    boundary::mark_solids(&mut state.grid, obstacles, &state.walls);
     let mut total = boundary::LeakCount::default();
     for c in counts {
         total += c;
@@ -457,6 +466,17 @@ pub fn project(
     };
     state.last_projection = stats;
     stats
+}
+
+/// Stage 6½: the projection's pressure and gravity on the free bodies ([`bodies::couple`]).
+pub fn couple(state: &FluidState, obstacles: &mut [Obstacle], params: &FluidParams, dt: f32) {
+    if params.fluid_solve {
+        bodies::couple(&state.grid, obstacles, params.gravity, dt);
+    } else {
+        for o in obstacles.iter_mut().filter(|o| o.density().is_some()) {
+            o.velocity += params.gravity * dt;
+        }
+    }
 }
 
 /// Stage 7: grid velocities back onto the particles.

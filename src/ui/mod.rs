@@ -1,6 +1,8 @@
 //! The egui control panel: readouts, every setting, and live plots. It edits settings
 //! resources only; the fixed systems pick the changes up on their next step.
 
+mod build;
+
 use crate::fluid::{
     FluidDiagnostics, FluidGrid, FluidInput, FluidMessages, FluidSettings, MAX_PARTICLE_CAP,
     SceneSettings, SimClock, SloshSettings, StepControl,
@@ -126,7 +128,7 @@ fn panel(
     grid: Option<Res<FluidGrid>>,
     (mut pacing_settings, pacing): (ResMut<PacingSettings>, Res<Pacing>),
     (clip, mut record): (Res<ClipStatus>, MessageWriter<StartRecording>),
-    mut pending_resolution: Local<Option<u32>>,
+    (mut build, mut pending_resolution): (build::BuildPanel, Local<Option<u32>>),
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     let d = diagnostics.last;
@@ -172,10 +174,13 @@ fn panel(
 
             ui.separator();
             ui.horizontal(|ui| {
-                egui::ComboBox::from_label("scene").selected_text(scene.scene.name()).show_ui(ui, |ui| {
+                egui::ComboBox::from_label("scene").selected_text(match &scene.scene {
+                    crate::fluid::SceneSource::Builtin(kind) => kind.name().to_string(),
+                    crate::fluid::SceneSource::File(path) => path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+                }).show_ui(ui, |ui| {
                     for kind in SceneKind::ALL {
-                        if ui.selectable_label(scene.scene == kind, kind.name()).clicked() && scene.scene != kind {
-                            *scene = SceneSettings { scene: kind, resolution: kind.default_resolution() };
+                        if ui.selectable_label(scene.kind() == Some(kind), kind.name()).clicked() && scene.kind() != Some(kind) {
+                            *scene = SceneSettings::builtin(kind, None);
                         }
                     }
                 });
@@ -183,13 +188,18 @@ fn panel(
                     input.reset = true;
                 }
             });
-            let res = pending_resolution.get_or_insert(scene.resolution);
+            if let Some(e) = &build.file_state.error {
+                ui.colored_label(egui::Color32::from_rgb(255, 110, 90), e)
+                    .on_hover_text("the last good scene keeps running; fix the file and it reloads");
+            }
+            let running = build.loaded.as_ref().map_or(100, |l| l.resolution);
+            let res = pending_resolution.get_or_insert(running);
             let r = ui.add(egui::Slider::new(res, 16..=400).text("resolution"));
-            if (r.drag_stopped() || (r.changed() && !r.dragged())) && *res != scene.resolution {
-                scene.resolution = *res;
+            if (r.drag_stopped() || (r.changed() && !r.dragged())) && *res != running {
+                scene.resolution = Some(*res);
             }
             if !r.dragged() && !r.has_focus() {
-                *res = scene.resolution;
+                *res = running;
             }
             ui.horizontal(|ui| {
                 if ui.button(if control.paused { "▶ run (Space)" } else { "⏸ pause (Space)" }).clicked() {
@@ -222,6 +232,7 @@ fn panel(
             }
             ui.add(egui::Slider::new(&mut settings.separation_iterations, 0..=10).text("separation passes / frame"));
             ui.checkbox(&mut settings.drift_compensation, "drift compensation");
+            ui.checkbox(&mut settings.sub_cell_surface, "sub-cell free surface").on_hover_text("ghost fluid: the surface where the density falls to half, not at the air cell's centre");
             ui.checkbox(&mut settings.fluid_solve, "fluid solve");
             ui.checkbox(&mut settings.collisions, "collisions");
             ui.add(egui::Slider::new(&mut settings.gravity, 0.0..=30.0).text("gravity m/s²"));
@@ -241,6 +252,9 @@ fn panel(
                 let depth = (d.surface_left + d.surface_right).max(0.02) * 0.5;
                 slosh.period = resonant_period(size.x, depth.min(size.y), settings.gravity.max(0.1));
             }
+
+            ui.separator();
+            build::section(ui, &mut build, &mut input, grid.as_deref());
 
             ui.separator();
             ui.add(egui::Slider::new(&mut spawn.count, 1..=5000).logarithmic(true).text("spawn count"));
@@ -317,7 +331,7 @@ fn panel(
             plot(ui, "volume ratio", &series(|d| d.volume_ratio));
             plot(ui, "kinetic energy J/m", &series(|d| d.kinetic_energy));
             plot(ui, "divergence RMS 1/s", &series(|d| d.div_rms));
-            ui.small("left drag: obstacle · right: water · shift+right: erase · middle: obstacle · 1–4: scenes");
+            ui.small("left: the tool · right: water · shift+right: erase · middle: obstacle · 1–5: scenes");
         });
     });
     panel_width.0 = response.response.rect.width();

@@ -3,11 +3,45 @@
 
 #![allow(dead_code)]
 
+use bevy::input::ButtonState;
+use bevy::input::keyboard::{Key, KeyboardInput, NativeKey};
+use bevy::input::mouse::MouseButtonInput;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
-use flipbox::fluid::{FluidDiagnostics, Particle, Position, SceneSettings, SimClock, Velocity};
+use bevy_egui::input::EguiWantsInput;
+use flipbox::fluid::{
+    FluidDiagnostics, Particle, Position, SceneSettings, SceneSource, SimClock, Velocity,
+};
+use flipbox::input::{PointerState, SandboxInputPlugin};
 use flipbox::prelude::*;
+use std::path::Path;
 use std::time::Duration;
+
+/// A headless app on the scene file at `path`, advancing `1/fps` seconds per `update()`; with
+/// `watch`, edits to the file reload it.
+pub fn app_on_file(path: &Path, fps: f64, watch: bool) -> App {
+    let mut app = App::new();
+    flipbox::scene_file::register_scene_dir(&mut app, path).expect("folder exists");
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin {
+            watch_for_changes_override: Some(watch),
+            ..default()
+        },
+        FluidPlugin::default(),
+    ))
+    .insert_resource(SceneSettings {
+        scene: SceneSource::File(path.to_path_buf()),
+        resolution: None,
+    })
+    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+        1.0 / fps,
+    )));
+    app.finish();
+    app.cleanup();
+    flipbox::fluid::wait_for_scene(&mut app, Duration::from_secs(30)).expect("scene loads");
+    app
+}
 
 /// A headless app on `scene` at `resolution`, advancing `1/fps` seconds per `update()`.
 pub fn app(scene: SceneKind, resolution: u32, fps: f64) -> App {
@@ -19,15 +53,21 @@ pub fn app_with(scene: SceneKind, resolution: u32, fps: f64, setup: impl FnOnce(
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, FluidPlugin::default()));
     setup(&mut app);
-    app.insert_resource(SceneSettings { scene, resolution })
+    app.insert_resource(SceneSettings::builtin(scene, Some(resolution)))
         .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
             1.0 / fps,
         )));
     app.finish();
     app.cleanup();
-    // The first update has zero delta: it only starts the clocks.
-    app.update();
+    // The scene file arrives through the asset server while time stands still.
+    flipbox::fluid::wait_for_scene(&mut app, Duration::from_secs(30)).expect("scene loads");
     app
+}
+
+/// Updates until the scene [`SceneSettings`] names has arrived, then once more to build it.
+pub fn settle_scene(app: &mut App) {
+    flipbox::fluid::wait_for_scene(app, Duration::from_secs(30)).expect("scene loads");
+    app.update();
 }
 
 /// Fixed steps taken so far.
@@ -70,4 +110,44 @@ pub fn particle_count(app: &mut App) -> usize {
         .query_filtered::<(), With<Particle>>()
         .iter(world)
         .count()
+}
+
+/// A headless app with Bevy's input plugin and the sandbox's input systems; egui wants nothing.
+pub fn controls_app(scene: SceneKind, resolution: u32) -> App {
+    app_with(scene, resolution, 60.0, |app| {
+        app.add_plugins((bevy::input::InputPlugin, SandboxInputPlugin))
+            .init_resource::<EguiWantsInput>();
+    })
+}
+
+pub fn key(app: &mut App, key_code: KeyCode, state: ButtonState) {
+    app.world_mut().write_message(KeyboardInput {
+        key_code,
+        logical_key: Key::Unidentified(NativeKey::Unidentified),
+        state,
+        text: None,
+        repeat: false,
+        window: Entity::PLACEHOLDER,
+    });
+}
+
+/// Press in one frame, release in the next.
+pub fn tap(app: &mut App, key_code: KeyCode) {
+    key(app, key_code, ButtonState::Pressed);
+    app.update();
+    key(app, key_code, ButtonState::Released);
+    app.update();
+}
+
+pub fn mouse(app: &mut App, button: MouseButton, state: ButtonState) {
+    app.world_mut().write_message(MouseButtonInput {
+        button,
+        state,
+        window: Entity::PLACEHOLDER,
+    });
+}
+
+/// Puts the cursor at `at` (sim metres), as the cursor tracking does over the tank view.
+pub fn point(app: &mut App, at: Option<Vec2>) {
+    app.world_mut().resource_mut::<PointerState>().world = at;
 }

@@ -133,10 +133,16 @@ pub fn project(
             *p = 0.0;
         }
     }
-    let open = |c: usize| (grid.cell_type[c] != CellType::Solid) as u32 as f32;
+    let sub_cell = params.sub_cell_surface;
+    let weight = |c: usize, n: usize| match grid.cell_type[n] {
+        CellType::Solid => 0.0,
+        CellType::Fluid => 1.0,
+        CellType::Air if sub_cell => 1.0 / surface_fraction(grid, c, n),
+        CellType::Air => 1.0,
+    };
     for &c in &grid.fluid_cells {
         let c = c as usize;
-        let diag = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+        let diag = weight(c, c - 1) + weight(c, c + 1) + weight(c, c - nx) + weight(c, c + nx);
         system.diag[c] = diag;
         system.rhs[c] = if diag > 0.0 {
             drift_target(grid, c, drift) - grid.divergence(c)
@@ -144,7 +150,6 @@ pub fn project(
             0.0
         };
         if diag == 0.0 {
-            grid.pressure[c] = 0.0;
             system.inv_diag[c] = 0.0;
         } else {
             system.inv_diag[c] = 1.0 / diag;
@@ -154,6 +159,13 @@ pub fn project(
             } else {
                 system.black.push(c as u32)
             }
+        }
+    }
+
+    // Walled in on every side: no equation, and no pressure.
+    for &c in &grid.fluid_cells {
+        if system.diag[c as usize] == 0.0 {
+            grid.pressure[c as usize] = 0.0;
         }
     }
 
@@ -193,7 +205,7 @@ pub fn project(
             (out.iterations, out.residual)
         }
     };
-    apply_pressure_gradient(grid);
+    apply_pressure_gradient(grid, sub_cell);
 
     // The divergence error left behind, in 1/s.
     let (mut max, mut sum2) = (0.0f32, 0.0f64);
@@ -215,24 +227,58 @@ pub fn project(
     }
 }
 
-/// `u −= ∇p` on every face between a fluid cell and a non-solid neighbour.
-fn apply_pressure_gradient(grid: &mut MacGrid) {
+/// Smallest share of a cell the free surface may sit from a fluid cell's centre: closer, and the
+/// ghost pressure's weight `1/θ` would make the system stiff for no visible gain.
+pub const MIN_SURFACE_FRACTION: f32 = 0.1;
+
+/// Where the free surface crosses the segment from fluid cell `c` to its air neighbour `n`, as a
+/// fraction `θ` of the cell size from `c`'s centre: where the splatted particle density,
+/// interpolated linearly between the two centres, falls to half the rest density (a flat
+/// surface through a cell centre gives that centre exactly half). `p = 0` is imposed there
+/// through a ghost pressure `p_n = p_c·(θ − 1)/θ` (Gibou, Fedkiw, Cheng & Kang 2002; Enright,
+/// Nguyen, Gibou & Fedkiw 2003), instead of at the air cell's centre (θ = 1), which puts the
+/// surface up to one cell too high.
+#[inline]
+pub fn surface_fraction(grid: &MacGrid, c: usize, n: usize) -> f32 {
+    if grid.rest_density <= 0.0 {
+        return 1.0;
+    }
+    let fa = grid.density[c] / grid.rest_density;
+    let fb = grid.density[n] / grid.rest_density;
+    let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
+    theta.clamp(MIN_SURFACE_FRACTION, 1.0)
+}
+
+/// `u −= ∇p` on every face between a fluid cell and a non-solid neighbour (through the ghost
+/// pressure on faces to air when `sub_cell`).
+fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool) {
     let nx = grid.nx;
+    let to_air = |grid: &MacGrid, c: usize, n: usize, p: f32| {
+        if sub_cell {
+            p / surface_fraction(grid, c, n)
+        } else {
+            p
+        }
+    };
     for k in 0..grid.fluid_cells.len() {
         let c = grid.fluid_cells[k] as usize;
         let p = grid.pressure[c];
         let t = &grid.cell_type;
-        if t[c - 1] != CellType::Solid {
-            grid.u[c] -= p - grid.pressure[c - 1];
+        match t[c - 1] {
+            CellType::Solid => {}
+            CellType::Fluid => grid.u[c] -= p - grid.pressure[c - 1],
+            CellType::Air => grid.u[c] -= to_air(grid, c, c - 1, p),
         }
         if t[c + 1] == CellType::Air {
-            grid.u[c + 1] += p;
+            grid.u[c + 1] += to_air(grid, c, c + 1, p);
         }
-        if t[c - nx] != CellType::Solid {
-            grid.v[c] -= p - grid.pressure[c - nx];
+        match t[c - nx] {
+            CellType::Solid => {}
+            CellType::Fluid => grid.v[c] -= p - grid.pressure[c - nx],
+            CellType::Air => grid.v[c] -= to_air(grid, c, c - nx, p),
         }
         if t[c + nx] == CellType::Air {
-            grid.v[c + nx] += p;
+            grid.v[c + nx] += to_air(grid, c, c + nx, p);
         }
     }
 }
@@ -242,6 +288,25 @@ mod tests {
     use super::super::parallel::Serial;
     use super::*;
     use glam::Vec2;
+
+    #[test]
+    fn free_surface_sits_where_the_density_falls_to_half() {
+        let mut grid = MacGrid::new(5, 5, 0.1);
+        grid.rest_density = 4.0;
+        let (c, up) = (grid.index(2, 2), grid.index(2, 3));
+        // Full cell under an empty one: half way, on the face between them.
+        grid.density[c] = 4.0;
+        grid.density[up] = 0.0;
+        assert!((surface_fraction(&grid, c, up) - 0.5).abs() < 1e-6);
+        // Three quarters full below, a quarter above: the half level is at the midpoint too.
+        grid.density[c] = 3.0;
+        grid.density[up] = 1.0;
+        assert!((surface_fraction(&grid, c, up) - 0.5).abs() < 1e-6);
+        // Barely wet: clamped, never zero (the weight 1/θ stays finite).
+        grid.density[c] = 1.0;
+        grid.density[up] = 0.0;
+        assert_eq!(surface_fraction(&grid, c, up), MIN_SURFACE_FRACTION);
+    }
 
     /// A box of fluid cells with a random-ish velocity field, open at the top.
     fn messy_grid() -> MacGrid {

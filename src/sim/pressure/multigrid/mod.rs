@@ -146,6 +146,13 @@ impl Multigrid {
                 };
             }
             fine.build_stencil();
+            // The finest level is the system itself (its air faces may carry ghost-fluid
+            // weights), not a re-discretisation.
+            for &c in &fine.cells {
+                let c = c as usize;
+                fine.diag[c] = system.diag[c];
+                fine.inv_diag[c] = 1.0 / system.diag[c];
+            }
         }
         let mut used = 1;
         loop {

@@ -1,0 +1,449 @@
+//! The scene file format: RON, one struct per file, every key documented in the README.
+//!
+//! These types are the file's schema and nothing else; [`parse`] turns a file into the core's
+//! [`SceneSpec`] and [`write`] turns one back. Unknown keys are refused (a typo must not be
+//! silently ignored), optional keys have the defaults the README gives, and every value with a
+//! range of its own is checked while it is read, so the error carries its line and column.
+//! Checks that need two keys at once (a box's corners, a body inside the tank) are made by
+//! [`SceneSpec::build`], whose errors name the key.
+
+use crate::sim::scene::{MAX_RESOLUTION, MIN_RESOLUTION};
+use crate::sim::scene_spec::{
+    BodySpec, Packing, PaintedCells, ParticleSnapshot, TankLayout, WaterBox,
+};
+use crate::sim::{BodyKind, SceneSpec, Slosh, SloshMode};
+use glam::{Mat2, Vec2};
+use serde::{Deserialize, Deserializer, Serialize, de::Error as _};
+use std::fmt;
+
+/// A point or vector, `(x, y)`, m or m/s.
+type Pair = (f32, f32);
+
+/// Defines a deserializer that refuses a number outside `[lo, hi]` (and NaN), naming the unit.
+macro_rules! ranged {
+    ($name:ident, $ty:ty, $lo:expr, $hi:expr, $unit:expr) => {
+        fn $name<'de, D: Deserializer<'de>>(d: D) -> Result<$ty, D::Error> {
+            let v = <$ty>::deserialize(d)?;
+            #[allow(clippy::manual_range_contains, trivial_numeric_casts)]
+            if !((v as f64) >= $lo as f64 && (v as f64) <= $hi as f64) {
+                return Err(D::Error::custom(format!(
+                    "{v} is out of range: expected {} to {} {}",
+                    $lo, $hi, $unit
+                )));
+            }
+            Ok(v)
+        }
+    };
+}
+
+ranged!(size_m, f32, 0.05, 100.0, "m");
+ranged!(resolution, u32, MIN_RESOLUTION, MAX_RESOLUTION, "cells");
+ranged!(gravity, f32, 0.0, 100.0, "m/s²");
+ranged!(radius, f32, 1e-4, 50.0, "m");
+ranged!(density, f32, 1.0, 100_000.0, "kg/m³");
+ranged!(period, f32, 0.05, 1000.0, "s");
+ranged!(tilt, f32, 0.0, 89.0, "degrees");
+
+/// A pair of finite numbers.
+fn point<'de, D: Deserializer<'de>>(d: D) -> Result<Pair, D::Error> {
+    let p = Pair::deserialize(d)?;
+    if !(p.0.is_finite() && p.1.is_finite()) {
+        return Err(D::Error::custom(format!(
+            "({}, {}) is not a pair of finite numbers",
+            p.0, p.1
+        )));
+    }
+    Ok(p)
+}
+
+fn size<'de, D: Deserializer<'de>>(d: D) -> Result<Pair, D::Error> {
+    #[derive(Deserialize)]
+    struct Size(
+        #[serde(deserialize_with = "size_m")] f32,
+        #[serde(deserialize_with = "size_m")] f32,
+    );
+    let Size(w, h) = Size::deserialize(d)?;
+    Ok((w, h))
+}
+
+fn default_gravity() -> f32 {
+    crate::sim::params::STANDARD_GRAVITY
+}
+
+fn is_zero(p: &Pair) -> bool {
+    *p == (0.0, 0.0)
+}
+
+/// A whole scene file.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Shown in the panel and the log.
+    pub name: String,
+    /// Tank width and height, m, each in [0.05, 100].
+    #[serde(deserialize_with = "size")]
+    pub size: Pair,
+    /// `Open` (default: `size` is the inside, positions from its inner corner) or `Muller`.
+    #[serde(default)]
+    pub layout: Layout,
+    /// Cells across the tank height, 8 to 800.
+    #[serde(deserialize_with = "resolution")]
+    pub resolution: u32,
+    /// Boxes of water.
+    #[serde(default)]
+    pub water: Vec<Water>,
+    /// Boxes of wall.
+    #[serde(default)]
+    pub walls: Vec<WallBox>,
+    /// Cells painted solid.
+    #[serde(default, skip_serializing_if = "Painted::is_empty")]
+    pub painted: Painted,
+    /// Circular bodies.
+    #[serde(default)]
+    pub bodies: Vec<Body>,
+    /// Gravity, m/s² downwards, 0 to 100 (default 9.81).
+    #[serde(default = "default_gravity", deserialize_with = "gravity")]
+    pub gravity: f32,
+    /// Tilting gravity (default `None`).
+    #[serde(default)]
+    pub slosh: Option<SloshFile>,
+    /// Every particle of a saved session (default `None`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snapshot: Option<Snapshot>,
+}
+
+/// See [`TankLayout`].
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum Layout {
+    /// `size` is the inside of the tank.
+    #[default]
+    Open,
+    /// Müller's: `size` includes the walls.
+    Muller,
+}
+
+/// See [`Packing`].
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum Fill {
+    /// Hexagonal packing inside the box.
+    #[default]
+    Hex,
+    /// Müller #18's block.
+    Muller,
+}
+
+/// A box of water.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Water {
+    /// Lower-left corner, m.
+    #[serde(deserialize_with = "point")]
+    pub min: Pair,
+    /// Upper-right corner, m.
+    #[serde(deserialize_with = "point")]
+    pub max: Pair,
+    /// `Hex` (default) or `Muller`.
+    #[serde(default)]
+    pub packing: Fill,
+}
+
+/// A box of wall.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WallBox {
+    /// Lower-left corner, m.
+    #[serde(deserialize_with = "point")]
+    pub min: Pair,
+    /// Upper-right corner, m.
+    #[serde(deserialize_with = "point")]
+    pub max: Pair,
+}
+
+/// Painted cells.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Painted {
+    /// The resolution the cell indices are at.
+    #[serde(deserialize_with = "resolution")]
+    pub resolution: u32,
+    /// `(i, j)` cells; the tank's border ring is cell 0.
+    pub cells: Vec<(u32, u32)>,
+}
+
+impl Painted {
+    fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+}
+
+/// How a body moves.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum Motion {
+    /// Fixed.
+    Static,
+    /// Moved with the mouse.
+    #[default]
+    Draggable,
+    /// Moved by the water.
+    Free {
+        /// kg/m³, 1 to 100000 (water is 1000).
+        #[serde(deserialize_with = "density")]
+        density: f32,
+    },
+}
+
+/// A circular body.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Body {
+    /// Centre, m.
+    #[serde(deserialize_with = "point")]
+    pub centre: Pair,
+    /// Radius, m.
+    #[serde(deserialize_with = "radius")]
+    pub radius: f32,
+    /// `Static`, `Draggable` (default) or `Free(density: …)`.
+    #[serde(default)]
+    pub kind: Motion,
+    /// Velocity at the start, m/s (default `(0, 0)`).
+    #[serde(default, deserialize_with = "point", skip_serializing_if = "is_zero")]
+    pub velocity: Pair,
+}
+
+/// Tilting gravity.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SloshFile {
+    /// `Smooth` (sinusoid) or `Switch` (square wave).
+    pub mode: SloshShape,
+    /// Full period, s, 0.05 to 1000.
+    #[serde(deserialize_with = "period")]
+    pub period: f32,
+    /// Largest tilt, degrees, 0 to 89.
+    #[serde(deserialize_with = "tilt")]
+    pub tilt: f32,
+}
+
+/// See [`SloshMode`].
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
+pub enum SloshShape {
+    /// Sinusoid.
+    Smooth,
+    /// Square wave.
+    Switch,
+}
+
+/// Saved particles.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Snapshot {
+    /// Resolution they were saved at.
+    #[serde(deserialize_with = "resolution")]
+    pub resolution: u32,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Positions, m.
+    pub positions: Vec<Pair>,
+    /// Velocities, m/s.
+    pub velocities: Vec<Pair>,
+    /// APIC matrices, column-major (empty when all zero).
+    #[serde(default)]
+    pub affine: Vec<[f32; 4]>,
+    /// Pressure per cell, the next solve's start (empty: zero).
+    #[serde(default)]
+    pub pressure: Vec<f32>,
+}
+
+/// A file that could not be read: where, and what was expected.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FileError {
+    /// Line, from 1 (0 when the problem has no one place).
+    pub line: usize,
+    /// Column, from 1.
+    pub column: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for FileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line > 0 {
+            write!(f, "{}:{}: {}", self.line, self.column, self.message)
+        } else {
+            f.write_str(&self.message)
+        }
+    }
+}
+
+impl std::error::Error for FileError {}
+
+fn v(p: Pair) -> Vec2 {
+    Vec2::new(p.0, p.1)
+}
+
+fn pair(v: Vec2) -> Pair {
+    (v.x, v.y)
+}
+
+/// Reads a scene file's text into the core's spec (values checked, not yet built).
+pub fn parse(text: &str) -> Result<SceneSpec, FileError> {
+    let file: SceneFile = ron::Options::default()
+        .from_str(text)
+        .map_err(|e| FileError {
+            line: e.span.start.line,
+            column: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+    Ok(file.into())
+}
+
+/// A spec as scene-file text, with a comment line on top.
+pub fn write(spec: &SceneSpec, comment: &str) -> Result<String, String> {
+    let file = SceneFile::from(spec);
+    let config = ron::ser::PrettyConfig::new()
+        .struct_names(false)
+        .compact_arrays(true)
+        .depth_limit(4);
+    let body = ron::ser::to_string_pretty(&file, config).map_err(|e| e.to_string())?;
+    let comment: String = comment.lines().map(|l| format!("// {l}\n")).collect();
+    Ok(format!("{comment}{body}\n"))
+}
+
+impl From<SceneFile> for SceneSpec {
+    fn from(f: SceneFile) -> Self {
+        SceneSpec {
+            name: f.name,
+            size: v(f.size),
+            layout: match f.layout {
+                Layout::Open => TankLayout::Open,
+                Layout::Muller => TankLayout::Muller,
+            },
+            resolution: f.resolution,
+            water: f
+                .water
+                .into_iter()
+                .map(|w| WaterBox {
+                    min: v(w.min),
+                    max: v(w.max),
+                    packing: match w.packing {
+                        Fill::Hex => Packing::Hex,
+                        Fill::Muller => Packing::Muller,
+                    },
+                })
+                .collect(),
+            walls: f.walls.into_iter().map(|w| (v(w.min), v(w.max))).collect(),
+            painted: PaintedCells {
+                resolution: f.painted.resolution,
+                cells: f.painted.cells,
+            },
+            bodies: f
+                .bodies
+                .into_iter()
+                .map(|b| BodySpec {
+                    centre: v(b.centre),
+                    radius: b.radius,
+                    kind: match b.kind {
+                        Motion::Static => BodyKind::Static,
+                        Motion::Draggable => BodyKind::Draggable,
+                        Motion::Free { density } => BodyKind::Free { density },
+                    },
+                    velocity: v(b.velocity),
+                })
+                .collect(),
+            gravity: f.gravity,
+            slosh: f.slosh.map(|s| Slosh {
+                mode: match s.mode {
+                    SloshShape::Smooth => SloshMode::Smooth,
+                    SloshShape::Switch => SloshMode::Switch,
+                },
+                period: s.period,
+                tilt_degrees: s.tilt,
+            }),
+            snapshot: f.snapshot.map(|s| ParticleSnapshot {
+                resolution: s.resolution,
+                time: s.time,
+                steps: s.steps,
+                positions: s.positions.into_iter().map(v).collect(),
+                velocities: s.velocities.into_iter().map(v).collect(),
+                affine: s.affine.iter().map(Mat2::from_cols_array).collect(),
+                pressure: s.pressure,
+            }),
+        }
+    }
+}
+
+impl From<&SceneSpec> for SceneFile {
+    fn from(s: &SceneSpec) -> Self {
+        SceneFile {
+            name: s.name.clone(),
+            size: pair(s.size),
+            layout: match s.layout {
+                TankLayout::Open => Layout::Open,
+                TankLayout::Muller => Layout::Muller,
+            },
+            resolution: s.resolution,
+            water: s
+                .water
+                .iter()
+                .map(|w| Water {
+                    min: pair(w.min),
+                    max: pair(w.max),
+                    packing: match w.packing {
+                        Packing::Hex => Fill::Hex,
+                        Packing::Muller => Fill::Muller,
+                    },
+                })
+                .collect(),
+            walls: s
+                .walls
+                .iter()
+                .map(|&(min, max)| WallBox {
+                    min: pair(min),
+                    max: pair(max),
+                })
+                .collect(),
+            painted: Painted {
+                resolution: s.painted.resolution.max(MIN_RESOLUTION),
+                cells: s.painted.cells.clone(),
+            },
+            bodies: s
+                .bodies
+                .iter()
+                .map(|b| Body {
+                    centre: pair(b.centre),
+                    radius: b.radius,
+                    kind: match b.kind {
+                        BodyKind::Static => Motion::Static,
+                        BodyKind::Draggable => Motion::Draggable,
+                        BodyKind::Free { density } => Motion::Free { density },
+                    },
+                    velocity: pair(b.velocity),
+                })
+                .collect(),
+            gravity: s.gravity,
+            slosh: s.slosh.map(|sl| SloshFile {
+                mode: match sl.mode {
+                    SloshMode::Smooth => SloshShape::Smooth,
+                    SloshMode::Switch => SloshShape::Switch,
+                },
+                period: sl.period,
+                tilt: sl.tilt_degrees,
+            }),
+            snapshot: s.snapshot.as_ref().map(|p| Snapshot {
+                resolution: p.resolution,
+                time: p.time,
+                steps: p.steps,
+                positions: p.positions.iter().copied().map(pair).collect(),
+                velocities: p.velocities.iter().copied().map(pair).collect(),
+                affine: if p.affine.iter().all(|m| *m == Mat2::ZERO) {
+                    Vec::new()
+                } else {
+                    p.affine.iter().map(|m| m.to_cols_array()).collect()
+                },
+                pressure: p.pressure.clone(),
+            }),
+        }
+    }
+}

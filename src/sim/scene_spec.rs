@@ -1,0 +1,507 @@
+//! What a scene is made of, as plain data, and how it becomes a running set-up.
+//!
+//! A [`SceneSpec`] is what a scene file says (`assets/scenes/*.ron`, read outside the core by
+//! `crate::scene_file`): the tank, the resolution, boxes of water, walls (boxes and painted
+//! cells), circular bodies, gravity and sloshing, and optionally a snapshot of every particle.
+//! [`SceneSpec::build`] checks every value and lays the particles out; nothing reaches the
+//! solver unchecked, and every complaint names the key at fault.
+//!
+//! Two tank layouts exist because two conventions are in use. [`TankLayout::Open`] is the
+//! physicist's: `size` is the inside of the tank, the one-cell walls lie outside it, and
+//! positions are measured from the inside's lower-left corner, so a 1 m column is 1 m at any
+//! resolution. [`TankLayout::Muller`] reproduces Ten Minute Physics #18: `size` is the whole
+//! domain, walls included, the grid has `⌊size/h⌋ + 1` cells, and positions are measured from
+//! the domain's outer corner.
+
+use super::scene::{MAX_RESOLUTION, MIN_RESOLUTION, RADIUS_PER_CELL, Scene, Slosh, hex_block};
+use super::{BodyKind, FluidParams, Obstacle, Walls};
+use glam::{Mat2, Vec2};
+use std::fmt;
+
+/// Most cells a scene's grid may have.
+pub const MAX_CELLS: usize = 4_000_000;
+/// Most particles a scene may start with.
+pub const MAX_SCENE_PARTICLES: usize = 4_000_000;
+
+/// How `size` and positions relate to the grid (module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum TankLayout {
+    /// `size` is the inside of the tank; positions from its inner corner.
+    #[default]
+    Open,
+    /// Müller's: `size` includes the walls; positions from the outer corner.
+    Muller,
+}
+
+/// How a water box is filled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Packing {
+    /// Hexagonal packing, every centre at least one radius inside the box and the tank.
+    #[default]
+    Hex,
+    /// Müller #18's block, for the `tank` scene: one cell and one radius in from the box's
+    /// corner, `⌊(w − 2h − 2r)/2r⌋` columns by `⌊(height − 2h − 2r)/(√3·r)⌋` rows, column by
+    /// column, odd rows shifted by `r`.
+    Muller,
+}
+
+/// A box of water.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WaterBox {
+    /// Lower-left corner, m.
+    pub min: Vec2,
+    /// Upper-right corner, m.
+    pub max: Vec2,
+    /// How it is filled.
+    pub packing: Packing,
+}
+
+/// Cells painted solid, at the resolution they were painted at (other resolutions resample
+/// them by cell centre).
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct PaintedCells {
+    /// Resolution of the grid the cells index.
+    pub resolution: u32,
+    /// `(i, j)` grid cells (the border ring is cell 0).
+    pub cells: Vec<(u32, u32)>,
+}
+
+/// A circular body.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodySpec {
+    /// Centre, m.
+    pub centre: Vec2,
+    /// Radius, m.
+    pub radius: f32,
+    /// Fixed, dragged by hand, or free with a density.
+    pub kind: BodyKind,
+    /// Velocity at the start, m/s.
+    pub velocity: Vec2,
+}
+
+/// Every particle of a saved session, to resume it exactly.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct ParticleSnapshot {
+    /// Resolution it was saved at (it only resumes at that one).
+    pub resolution: u32,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Positions, m, in the saved order.
+    pub positions: Vec<Vec2>,
+    /// Velocities, m/s.
+    pub velocities: Vec<Vec2>,
+    /// APIC matrices (empty when they were all zero).
+    pub affine: Vec<Mat2>,
+    /// The pressure the next solve starts from, one value per cell (empty: zero).
+    pub pressure: Vec<f32>,
+}
+
+/// A scene as data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneSpec {
+    /// Name shown in the panel and logs.
+    pub name: String,
+    /// Tank width and height, m (see [`TankLayout`]).
+    pub size: Vec2,
+    /// How `size` and positions relate to the grid.
+    pub layout: TankLayout,
+    /// Cells across the tank height unless told otherwise.
+    pub resolution: u32,
+    /// Boxes of water.
+    pub water: Vec<WaterBox>,
+    /// Boxes of wall: every cell whose centre lies inside is solid.
+    pub walls: Vec<(Vec2, Vec2)>,
+    /// Cells painted solid.
+    pub painted: PaintedCells,
+    /// Circular bodies.
+    pub bodies: Vec<BodySpec>,
+    /// Gravity, m/s² downwards.
+    pub gravity: f32,
+    /// Tilting gravity, if the scene sloshes.
+    pub slosh: Option<Slosh>,
+    /// Saved particles; when present they replace the water boxes.
+    pub snapshot: Option<ParticleSnapshot>,
+}
+
+/// A value in a scene that cannot be used: which key, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneError {
+    /// The key, as in the file (`water[1].max`).
+    pub key: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.key, self.reason)
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+fn fail<T>(key: impl Into<String>, reason: impl Into<String>) -> Result<T, SceneError> {
+    Err(SceneError {
+        key: key.into(),
+        reason: reason.into(),
+    })
+}
+
+fn finite(key: &str, v: Vec2) -> Result<(), SceneError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        fail(key, format!("({}, {}) is not a finite point", v.x, v.y))
+    }
+}
+
+/// The grid a spec gives at a resolution: cells, cell size, and where positions start (world).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridLayout {
+    /// Cells across and up, border included.
+    pub cells: (usize, usize),
+    /// Cell size, m.
+    pub cell_size: f32,
+    /// World position of the spec's origin, m.
+    pub origin: Vec2,
+}
+
+impl SceneSpec {
+    /// An open tank of interior `size` with one box of water from its lower-left corner to
+    /// `water`, at rest under standard gravity.
+    pub fn open_tank(name: &str, size: Vec2, resolution: u32, water: Vec2) -> Self {
+        Self {
+            name: name.to_string(),
+            size,
+            layout: TankLayout::Open,
+            resolution,
+            water: vec![WaterBox {
+                min: Vec2::ZERO,
+                max: water,
+                packing: Packing::Hex,
+            }],
+            walls: Vec::new(),
+            painted: PaintedCells::default(),
+            bodies: Vec::new(),
+            gravity: super::params::STANDARD_GRAVITY,
+            slosh: None,
+            snapshot: None,
+        }
+    }
+
+    /// The grid at `resolution` (unchecked: [`Self::build`] checks).
+    pub fn grid_at(&self, resolution: u32) -> GridLayout {
+        let h = self.size.y / resolution as f32;
+        match self.layout {
+            TankLayout::Open => GridLayout {
+                cells: (
+                    (self.size.x / h).round() as usize + 2,
+                    resolution as usize + 2,
+                ),
+                cell_size: h,
+                origin: Vec2::splat(h),
+            },
+            TankLayout::Muller => GridLayout {
+                cells: (
+                    (self.size.x / h).floor() as usize + 1,
+                    (self.size.y / h).floor() as usize + 1,
+                ),
+                cell_size: h,
+                origin: Vec2::ZERO,
+            },
+        }
+    }
+
+    /// Checks every value; the scene at `resolution` (the spec's own when `None`).
+    pub fn build(&self, resolution: Option<u32>) -> Result<Scene, SceneError> {
+        let res = resolution.unwrap_or(self.resolution);
+        let key = if resolution.is_some() {
+            "resolution (asked)"
+        } else {
+            "resolution"
+        };
+        if !(MIN_RESOLUTION..=MAX_RESOLUTION).contains(&res) {
+            return fail(
+                key,
+                format!("{res} must lie in [{MIN_RESOLUTION}, {MAX_RESOLUTION}] cells"),
+            );
+        }
+        for (axis, v) in [("size.x", self.size.x), ("size.y", self.size.y)] {
+            if !(v.is_finite() && (0.05..=100.0).contains(&v)) {
+                return fail(axis, format!("{v} m must lie in [0.05, 100]"));
+            }
+        }
+        let layout = self.grid_at(res);
+        let (nx, ny) = layout.cells;
+        if nx < 3 || ny < 3 || nx.saturating_mul(ny) > MAX_CELLS {
+            return fail(
+                "size",
+                format!(
+                    "at resolution {res} the grid would be {nx} × {ny} cells (at least 3 × 3, at most {MAX_CELLS} in all)"
+                ),
+            );
+        }
+        let g = self.gravity;
+        if !(g.is_finite() && (0.0..=100.0).contains(&g)) {
+            return fail("gravity", format!("{g} m/s² must lie in [0, 100]"));
+        }
+        if let Some(s) = &self.slosh {
+            s.validate().map_err(|e| SceneError {
+                key: format!("slosh.{}", e.field.trim_start_matches("slosh_")),
+                reason: e.reason,
+            })?;
+        }
+        let h = layout.cell_size;
+        let r = RADIUS_PER_CELL * h;
+        let walls = self.build_walls(&layout, res)?;
+        let obstacles = self.build_bodies(&layout)?;
+        let mut scene = Scene {
+            name: self.name.clone(),
+            resolution: res,
+            cells: layout.cells,
+            cell_size: h,
+            particle_radius: r,
+            positions: Vec::new(),
+            velocities: Vec::new(),
+            affine: Vec::new(),
+            pressure: Vec::new(),
+            time: 0.0,
+            steps: 0,
+            obstacles,
+            walls,
+            params: FluidParams {
+                gravity: Vec2::new(0.0, -self.gravity),
+                ..FluidParams::default()
+            },
+            dt: 1.0 / 60.0,
+            slosh: self.slosh,
+        };
+        match &self.snapshot {
+            Some(snap) => self.restore(snap, &mut scene)?,
+            None => self.fill_water(&layout, &mut scene)?,
+        }
+        Ok(scene)
+    }
+
+    fn build_walls(&self, layout: &GridLayout, res: u32) -> Result<Walls, SceneError> {
+        let (nx, ny) = layout.cells;
+        let mut walls = Walls::new(nx, ny, layout.cell_size);
+        for (k, &(min, max)) in self.walls.iter().enumerate() {
+            finite(&format!("walls[{k}].min"), min)?;
+            finite(&format!("walls[{k}].max"), max)?;
+            walls.fill_box(min + layout.origin, max + layout.origin, true);
+        }
+        let painted = &self.painted;
+        if painted.cells.is_empty() {
+            return Ok(walls);
+        }
+        if !(MIN_RESOLUTION..=MAX_RESOLUTION).contains(&painted.resolution) {
+            return fail(
+                "painted.resolution",
+                format!(
+                    "{} must lie in [{MIN_RESOLUTION}, {MAX_RESOLUTION}]",
+                    painted.resolution
+                ),
+            );
+        }
+        let at = self.grid_at(painted.resolution);
+        let mut source = Walls::new(at.cells.0, at.cells.1, at.cell_size);
+        for (k, &(i, j)) in painted.cells.iter().enumerate() {
+            let (i, j) = (i as usize, j as usize);
+            if i == 0 || j == 0 || i + 1 >= at.cells.0 || j + 1 >= at.cells.1 {
+                return fail(
+                    format!("painted.cells[{k}]"),
+                    format!(
+                        "({i}, {j}) is not inside the tank's walls at resolution {} (cells 1..{} × 1..{})",
+                        painted.resolution,
+                        at.cells.0 - 2,
+                        at.cells.1 - 2
+                    ),
+                );
+            }
+            source.set(i, j, true);
+        }
+        let moved = if painted.resolution == res {
+            source
+        } else {
+            source.resample(nx, ny, layout.cell_size, layout.origin - at.origin)
+        };
+        for (c, w) in walls.cells.iter_mut().zip(&moved.cells) {
+            *c |= *w;
+        }
+        walls.count = walls.cells.iter().filter(|&&c| c).count();
+        Ok(walls)
+    }
+
+    fn build_bodies(&self, layout: &GridLayout) -> Result<Vec<Obstacle>, SceneError> {
+        let half = 0.5 * self.size.min_element();
+        self.bodies
+            .iter()
+            .enumerate()
+            .map(|(k, b)| {
+                finite(&format!("bodies[{k}].centre"), b.centre)?;
+                finite(&format!("bodies[{k}].velocity"), b.velocity)?;
+                if !(b.radius.is_finite() && b.radius > 0.0 && b.radius <= half) {
+                    return fail(
+                        format!("bodies[{k}].radius"),
+                        format!("{} m must lie in (0, {half}] (half the tank)", b.radius),
+                    );
+                }
+                if let BodyKind::Free { density } = b.kind
+                    && !(density.is_finite() && (1.0..=100_000.0).contains(&density))
+                {
+                    return fail(
+                        format!("bodies[{k}].density"),
+                        format!("{density} kg/m³ must lie in [1, 100000]"),
+                    );
+                }
+                Ok(Obstacle {
+                    position: b.centre + layout.origin,
+                    velocity: b.velocity,
+                    radius: b.radius,
+                    kind: b.kind,
+                })
+            })
+            .collect()
+    }
+
+    fn fill_water(&self, layout: &GridLayout, scene: &mut Scene) -> Result<(), SceneError> {
+        let (h, r) = (scene.cell_size, scene.particle_radius);
+        let lo = Vec2::splat(h);
+        let hi = Vec2::new(layout.cells.0 as f32 - 1.0, layout.cells.1 as f32 - 1.0) * h;
+        let per_particle = 2.0 * 3f32.sqrt() * r * r;
+        let mut estimate = 0.0f64;
+        for (k, b) in self.water.iter().enumerate() {
+            finite(&format!("water[{k}].min"), b.min)?;
+            finite(&format!("water[{k}].max"), b.max)?;
+            if !(b.min.x < b.max.x && b.min.y < b.max.y) {
+                return fail(
+                    format!("water[{k}]"),
+                    format!(
+                        "min ({}, {}) must lie below and left of max ({}, {})",
+                        b.min.x, b.min.y, b.max.x, b.max.y
+                    ),
+                );
+            }
+            let a = (b.min + layout.origin).max(lo);
+            let c = (b.max + layout.origin).min(hi);
+            estimate += ((c - a).max(Vec2::ZERO).element_product() / per_particle) as f64;
+        }
+        if estimate > MAX_SCENE_PARTICLES as f64 {
+            return fail(
+                "water",
+                format!(
+                    "about {estimate:.0} particles at resolution {} (at most {MAX_SCENE_PARTICLES})",
+                    scene.resolution
+                ),
+            );
+        }
+        for b in &self.water {
+            let min = b.min + layout.origin;
+            let max = b.max + layout.origin;
+            let block = match b.packing {
+                Packing::Hex => hex_block(min.max(lo), max.min(hi), r),
+                Packing::Muller => muller_block(min, max, h, r),
+            };
+            let walls = &scene.walls;
+            scene
+                .positions
+                .extend(block.into_iter().filter(|&p| !walls.contains(p)));
+        }
+        scene.velocities = vec![Vec2::ZERO; scene.positions.len()];
+        scene.affine = vec![Mat2::ZERO; scene.positions.len()];
+        Ok(())
+    }
+
+    fn restore(&self, snap: &ParticleSnapshot, scene: &mut Scene) -> Result<(), SceneError> {
+        if snap.resolution != scene.resolution {
+            return fail(
+                "snapshot.resolution",
+                format!(
+                    "the particles were saved at resolution {}; they cannot resume at {}",
+                    snap.resolution, scene.resolution
+                ),
+            );
+        }
+        let n = snap.positions.len();
+        if snap.velocities.len() != n {
+            return fail(
+                "snapshot.velocities",
+                format!("{} values for {n} positions", snap.velocities.len()),
+            );
+        }
+        if !(snap.affine.is_empty() || snap.affine.len() == n) {
+            return fail(
+                "snapshot.affine",
+                format!("{} values for {n} positions (or none)", snap.affine.len()),
+            );
+        }
+        let cells = scene.cells.0 * scene.cells.1;
+        if !(snap.pressure.is_empty() || snap.pressure.len() == cells) {
+            return fail(
+                "snapshot.pressure",
+                format!("{} values for {cells} cells (or none)", snap.pressure.len()),
+            );
+        }
+        if n > MAX_SCENE_PARTICLES {
+            return fail(
+                "snapshot.positions",
+                format!("{n} particles (at most {MAX_SCENE_PARTICLES})"),
+            );
+        }
+        let h = scene.cell_size;
+        let (lo, hi) = (
+            Vec2::splat(h),
+            Vec2::new(scene.cells.0 as f32 - 1.0, scene.cells.1 as f32 - 1.0) * h,
+        );
+        for (k, (p, v)) in snap.positions.iter().zip(&snap.velocities).enumerate() {
+            if !(p.is_finite() && p.cmpge(lo).all() && p.cmple(hi).all()) {
+                return fail(
+                    format!("snapshot.positions[{k}]"),
+                    format!("({}, {}) is not inside the tank", p.x, p.y),
+                );
+            }
+            if !v.is_finite() {
+                return fail(
+                    format!("snapshot.velocities[{k}]"),
+                    format!("({}, {}) is not finite", v.x, v.y),
+                );
+            }
+        }
+        if let Some(k) = snap.affine.iter().position(|m| !m.is_finite()) {
+            return fail(format!("snapshot.affine[{k}]"), "not finite");
+        }
+        if let Some(k) = snap.pressure.iter().position(|p| !p.is_finite()) {
+            return fail(format!("snapshot.pressure[{k}]"), "not finite");
+        }
+        scene.positions = snap.positions.clone();
+        scene.velocities = snap.velocities.clone();
+        scene.affine = if snap.affine.is_empty() {
+            vec![Mat2::ZERO; n]
+        } else {
+            snap.affine.clone()
+        };
+        scene.pressure = snap.pressure.clone();
+        scene.time = snap.time.max(0.0);
+        scene.steps = snap.steps;
+        Ok(())
+    }
+}
+
+/// Müller #18's water block in the box `[min, max]` (see [`Packing::Muller`]).
+pub fn muller_block(min: Vec2, max: Vec2, h: f32, r: f32) -> Vec<Vec2> {
+    let (dx, dy) = (2.0 * r, 3f32.sqrt() * r);
+    let size = max - min;
+    let num_x = ((size.x - 2.0 * h - 2.0 * r) / dx).floor().max(0.0) as usize;
+    let num_y = ((size.y - 2.0 * h - 2.0 * r) / dy).floor().max(0.0) as usize;
+    let mut out = Vec::with_capacity(num_x * num_y);
+    for i in 0..num_x {
+        for j in 0..num_y {
+            let offset = if j % 2 == 0 { 0.0 } else { r };
+            out.push(min + Vec2::new(h + r + dx * i as f32 + offset, h + r + dy * j as f32));
+        }
+    }
+    out
+}
