@@ -87,7 +87,17 @@ fn main() -> ExitCode {
                     eprintln!("error: --scene-file {}: no such file", path.display());
                     return ExitCode::from(2);
                 }
-                Some(path) => flipbox::fluid::SceneSource::File(path),
+                Some(path) => {
+                    // A capture has no one to fix the file while it waits: check it first (the
+                    // interactive sandbox opens anyway, shows the error and reloads on a fix).
+                    if !matches!(capture, flipbox::sandbox::Capture::None)
+                        && let Err(message) = flipbox::scene_file::check_file(&path)
+                    {
+                        eprintln!("error: {message}");
+                        return ExitCode::from(2);
+                    }
+                    flipbox::fluid::SceneSource::File(path)
+                }
                 None => flipbox::fluid::SceneSource::Builtin(cli.scene),
             };
             match flipbox::sandbox::run(scene, look, capture) {

@@ -139,6 +139,18 @@ fn broken_scene_files_are_refused_with_file_line_column_and_what_was_expected() 
         }
         assert!(!err.contains("panicked"), "{err}");
     }
+    // A screenshot of a broken file is refused before any window opens.
+    let broken = scratch("range.ron");
+    let shot = scratch("never.png");
+    let out = flipbox(&[
+        "--scene-file",
+        broken.to_str().unwrap(),
+        "--screenshot",
+        shot.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("range.ron:5:17"), "{}", stderr(&out));
+    assert!(!shot.exists());
     let out = flipbox(&["run", "--scene-file", "/no/such/scene.ron"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("no such file"));

@@ -148,6 +148,21 @@ fn each_tool_key_picks_its_tool_and_the_left_button_uses_it() {
     app.update();
     assert_eq!(wall_count(&app), walls);
     assert!(!last(&app).has_nan());
+
+    // Ctrl+S asks the panel to save (and picks no tool: D stays).
+    key(&mut app, KeyCode::ControlLeft, ButtonState::Pressed);
+    key(&mut app, KeyCode::KeyS, ButtonState::Pressed);
+    app.update();
+    let saves = app
+        .world_mut()
+        .resource_mut::<Messages<flipbox::input::SaveShortcut>>()
+        .drain()
+        .count();
+    assert_eq!(saves, 1, "Ctrl+S sent no save");
+    key(&mut app, KeyCode::KeyS, ButtonState::Released);
+    key(&mut app, KeyCode::ControlLeft, ButtonState::Released);
+    app.update();
+    assert_eq!(picked(&app), Tool::Drag);
 }
 
 #[test]

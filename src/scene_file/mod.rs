@@ -37,6 +37,17 @@ pub fn builtin_spec(kind: SceneKind) -> Result<SceneSpec, FileError> {
     parse(builtin_text(kind))
 }
 
+/// Reads and builds the scene file at `path` as the asset loader would, for callers that must
+/// refuse a broken file before they start (a screenshot or a clip). The message names the file
+/// and, for what does not read, the line and column.
+pub fn check_file(path: &std::path::Path) -> Result<(), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let spec = parse(&text).map_err(|e| format!("{}:{e}", path.display()))?;
+    spec.build(None)
+        .map(|_| ())
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
