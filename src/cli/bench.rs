@@ -329,7 +329,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         + 4 * fills.len()
         + stage_res.len()
         + stability_cases.len()
-        + 1;
+        + 2;
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}")
@@ -500,6 +500,26 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
     }
     let matrix = stability::table(&rows);
     std::fs::write(args.out.join("stability.md"), &matrix).map_err(|e| e.to_string())?;
+
+    // Accuracy against resolution, with the free surface in its cell and at the air centre.
+    let accuracy_res: &[u32] = if args.quick {
+        &[25, 50]
+    } else {
+        &[25, 50, 100, 200]
+    };
+    let rows = super::accuracy::measure(accuracy_res, |m| bar.set_message(m.to_string()))?;
+    std::fs::write(
+        args.out.join("accuracy_resolution.csv"),
+        super::accuracy::csv(&rows),
+    )
+    .map_err(|e| e.to_string())?;
+    both(
+        &args.out,
+        "accuracy_resolution",
+        (1400, 1000),
+        &super::accuracy::AccuracyChart(&rows),
+    )?;
+    bar.inc(1);
 
     // The README's accuracy figures, at their fixed settings.
     bar.set_message("published figures");

@@ -1,0 +1,341 @@
+//! Accuracy against resolution: what each grid size costs the water, with the free surface at
+//! its cell's air centre and inside its cell (ghost fluid), for choosing a scene's resolution.
+//!
+//! Four measures, each from a headless run of a built-in scene through the sandbox's systems:
+//! - **slosh kept**: the `slosh` tank tilted 3° at once (switch mode, period 1000 s), then left
+//!   to slosh; the peak-to-peak of the left-minus-right surface over 6.0–7.2 s against 0–1.2 s.
+//!   Water in a 1 m tank barely damps, so 100% is the truth;
+//! - **period error**: the first mode's period from the autocorrelation of that signal, against
+//!   linear theory (`resonant_period`: 1.1817 s);
+//! - **front change**: the RMS change of the dam-break front over its first second from the
+//!   resolution half as fine (it should shrink as the grid refines);
+//! - **still RMS**: the RMS speed of still water after 10 s.
+
+use super::charts::Chart;
+use super::run::headless_app;
+use crate::fluid::{FluidDiagnostics, FluidSettings, SceneSettings, SloshSettings};
+use crate::sim::scene::resonant_period;
+use crate::sim::{SceneKind, StepDiagnostics};
+use bevy::app::FixedMain;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// One resolution and surface treatment, measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AccuracyRow {
+    /// Cells across the tank height.
+    pub resolution: u32,
+    /// Free surface inside its cell (ghost fluid).
+    pub sub_cell: bool,
+    /// Slosh amplitude kept after about five periods, fraction.
+    pub slosh_kept: f32,
+    /// Period error against linear theory, fraction.
+    pub period_error: f32,
+    /// RMS change of the dam-break front over 1 s from the resolution half as fine, m.
+    pub front_change: Option<f32>,
+    /// RMS speed of still water after 10 s, m/s.
+    pub still_rms: f32,
+}
+
+/// `steps` fixed steps of `kind` at `resolution`; `slosh` replaces the file's tilt when given.
+fn history(
+    kind: SceneKind,
+    resolution: u32,
+    settings: &FluidSettings,
+    slosh: Option<SloshSettings>,
+    steps: u64,
+) -> Result<Vec<StepDiagnostics>, String> {
+    let mut app = headless_app(
+        settings.clone(),
+        SceneSettings::builtin(kind, Some(resolution)),
+        SloshSettings::default(),
+        1.0 / 60.0,
+    )?;
+    if let Some(s) = slosh {
+        app.insert_resource(s);
+    }
+    Ok((0..steps)
+        .map(|_| {
+            app.world_mut().run_schedule(FixedMain);
+            app.world().resource::<FluidDiagnostics>().last
+        })
+        .collect())
+}
+
+/// Amplitude kept (6.0–7.2 s against 0–1.2 s) and period (autocorrelation, 0.6–2 s) of `d(t)`.
+pub fn slosh_figures(t: &[f64], d: &[f32]) -> (f32, f32) {
+    let swing = |a: f64, b: f64| {
+        let v: Vec<f32> = t
+            .iter()
+            .zip(d)
+            .filter(|(t, _)| (a..=b).contains(*t))
+            .map(|(_, d)| *d)
+            .collect();
+        v.iter().copied().fold(f32::MIN, f32::max) - v.iter().copied().fold(f32::MAX, f32::min)
+    };
+    let kept = swing(6.0, 7.2) / swing(0.0, 1.2).max(1e-9);
+    let dt = if t.len() > 1 { t[1] - t[0] } else { 1.0 / 60.0 };
+    let mean = d.iter().sum::<f32>() / d.len().max(1) as f32;
+    let c: Vec<f32> = d.iter().map(|x| x - mean).collect();
+    let lags = (0.6 / dt) as usize..(2.0 / dt) as usize;
+    let best = lags
+        .filter(|&lag| lag < c.len())
+        .map(|lag| {
+            let s: f32 = c.iter().zip(&c[lag..]).map(|(a, b)| a * b).sum();
+            (lag, s)
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0, |(lag, _)| lag);
+    (kept, best as f32 * dt as f32)
+}
+
+fn rms_difference(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len()).max(1);
+    (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f32>() / n as f32).sqrt()
+}
+
+/// Measures every resolution with both surface treatments.
+pub fn measure(
+    resolutions: &[u32],
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<AccuracyRow>, String> {
+    let theory = resonant_period(1.0, 0.5, 9.81);
+    let mut rows = Vec::new();
+    for sub_cell in [false, true] {
+        let settings = FluidSettings {
+            sub_cell_surface: sub_cell,
+            ..FluidSettings::default()
+        };
+        let mut coarser_front: Option<Vec<f32>> = None;
+        for &res in resolutions {
+            progress(&format!("accuracy res {res}, sub-cell {sub_cell}"));
+            let tilt = SloshSettings {
+                enabled: true,
+                switch: true,
+                period: 1000.0,
+                tilt_degrees: 3.0,
+            };
+            let slosh = history(SceneKind::Slosh, res, &settings, Some(tilt), 480)?;
+            let t: Vec<f64> = slosh.iter().map(|d| d.t).collect();
+            let d: Vec<f32> = slosh
+                .iter()
+                .map(|d| d.surface_left - d.surface_right)
+                .collect();
+            let (kept, period) = slosh_figures(&t, &d);
+            let dam: Vec<f32> = history(SceneKind::DamBreak, res, &settings, None, 60)?
+                .iter()
+                .map(|d| d.front_x)
+                .collect();
+            let front_change = coarser_front.as_ref().map(|c| rms_difference(c, &dam));
+            coarser_front = Some(dam);
+            let still = history(SceneKind::Still, res, &settings, None, 600)?;
+            rows.push(AccuracyRow {
+                resolution: res,
+                sub_cell,
+                slosh_kept: kept,
+                period_error: period / theory - 1.0,
+                front_change,
+                still_rms: still.last().map_or(0.0, |d| d.rms_speed),
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// The rows as CSV.
+pub fn csv(rows: &[AccuracyRow]) -> String {
+    let mut out =
+        String::from("resolution,surface,slosh_kept,period_error,front_change_m,still_rms\n");
+    for r in rows {
+        out.push_str(&format!(
+            "{},{},{:.4},{:.4},{},{:.4e}\n",
+            r.resolution,
+            if r.sub_cell { "sub-cell" } else { "cell" },
+            r.slosh_kept,
+            r.period_error,
+            r.front_change.map_or("".into(), |f| format!("{f:.4}")),
+            r.still_rms
+        ));
+    }
+    out
+}
+
+/// The four measures against resolution, one panel each, one line per surface treatment.
+pub struct AccuracyChart<'a>(pub &'a [AccuracyRow]);
+
+type Panel = (&'static str, fn(&AccuracyRow) -> Option<f32>, bool);
+
+impl Chart for AccuracyChart<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let panels: [Panel; 4] = [
+            (
+                "slosh amplitude kept after 5 periods, %",
+                |r| Some(100.0 * r.slosh_kept),
+                false,
+            ),
+            (
+                "slosh period error vs linear theory, %",
+                |r| Some(100.0 * r.period_error),
+                false,
+            ),
+            (
+                "dam-break front change from res/2, m",
+                |r| r.front_change,
+                true,
+            ),
+            (
+                "still water RMS speed after 10 s, m/s",
+                |r| Some(r.still_rms),
+                true,
+            ),
+        ];
+        let res: Vec<u32> = {
+            let mut v: Vec<u32> = self.0.iter().map(|r| r.resolution).collect();
+            v.sort_unstable();
+            v.dedup();
+            v
+        };
+        let (lo, hi) = (
+            *res.first().unwrap_or(&25) as f32 * 0.8,
+            *res.last().unwrap_or(&200) as f32 * 1.25,
+        );
+        for (area, (title, value, log)) in root.split_evenly((2, 2)).iter().zip(panels) {
+            let series = |sub: bool| -> Vec<(f32, f32)> {
+                self.0
+                    .iter()
+                    .filter(|r| r.sub_cell == sub)
+                    .filter_map(|r| value(r).map(|v| (r.resolution as f32, v)))
+                    .filter(|p| p.1.is_finite() && (!log || p.1 > 0.0))
+                    .collect()
+            };
+            let all: Vec<f32> = [series(false), series(true)]
+                .concat()
+                .iter()
+                .map(|p| p.1)
+                .collect();
+            let (ymin, ymax) = all
+                .iter()
+                .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+            if all.is_empty() {
+                continue;
+            }
+            let mut builder = ChartBuilder::on(area);
+            builder
+                .caption(title, ("sans-serif", 17))
+                .margin(12)
+                .x_label_area_size(34)
+                .y_label_area_size(64);
+            let ticks = res.clone();
+            let x_fmt = move |x: &f32| {
+                if ticks.iter().any(|&t| (t as f32 - x).abs() < 0.5) {
+                    format!("{x:.0}")
+                } else {
+                    String::new()
+                }
+            };
+            let lines = [series(false), series(true)];
+            if log {
+                let mut chart = builder
+                    .build_cartesian_2d(
+                        (lo..hi)
+                            .log_scale()
+                            .with_key_points(res.iter().map(|&r| r as f32).collect()),
+                        (ymin * 0.5..ymax * 2.0).log_scale(),
+                    )
+                    .map_err(|e| e.to_string())?;
+                chart
+                    .configure_mesh()
+                    .x_desc("resolution (cells across the tank height)")
+                    .x_label_formatter(&x_fmt)
+                    .y_label_formatter(&|y| format!("{y:.0e}"))
+                    .draw()
+                    .map_err(|e| e.to_string())?;
+                draw_lines(&mut chart, &lines)?;
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(|e| e.to_string())?;
+            } else {
+                let pad = ((ymax - ymin) * 0.15).max(0.5);
+                let mut chart = builder
+                    .build_cartesian_2d(
+                        (lo..hi)
+                            .log_scale()
+                            .with_key_points(res.iter().map(|&r| r as f32).collect()),
+                        (ymin - pad)..(ymax + pad),
+                    )
+                    .map_err(|e| e.to_string())?;
+                chart
+                    .configure_mesh()
+                    .x_desc("resolution (cells across the tank height)")
+                    .x_label_formatter(&x_fmt)
+                    .draw()
+                    .map_err(|e| e.to_string())?;
+                draw_lines(&mut chart, &lines)?;
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::LowerRight)
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        root.present().map_err(|e| e.to_string())
+    }
+}
+
+/// The two surface treatments as lines with points, labelled for the legend.
+fn draw_lines<DB, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    lines: &[Vec<(f32, f32)>; 2],
+) -> Result<(), String>
+where
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f32>,
+    Y: Ranged<ValueType = f32>,
+{
+    for (pts, colour, name) in [
+        (
+            &lines[0],
+            RGBColor(214, 39, 40),
+            "surface at the air cell's centre",
+        ),
+        (
+            &lines[1],
+            RGBColor(31, 119, 180),
+            "surface inside its cell (ghost fluid)",
+        ),
+    ] {
+        chart
+            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2)));
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled())))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_damped_cosine_reads_its_decay_and_period() {
+        // Period 1.2 s, amplitude halving every 3 s: after 6 s a quarter is left.
+        let t: Vec<f64> = (0..480).map(|k| k as f64 / 60.0).collect();
+        let d: Vec<f32> = t
+            .iter()
+            .map(|&t| (0.5f64.powf(t / 3.0) * (2.0 * std::f64::consts::PI * t / 1.2).cos()) as f32)
+            .collect();
+        let (kept, period) = slosh_figures(&t, &d);
+        assert!((kept - 0.25).abs() < 0.03, "{kept}");
+        assert!((period - 1.2).abs() < 1.0 / 60.0, "{period}");
+    }
+}
