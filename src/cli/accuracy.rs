@@ -51,6 +51,8 @@ fn history(
         SloshSettings::default(),
         1.0 / 60.0,
     )?;
+    // Over what the scene file chose.
+    app.insert_resource(settings.clone());
     if let Some(s) = slosh {
         app.insert_resource(s);
     }

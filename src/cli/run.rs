@@ -66,9 +66,9 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = TransferArg::Flip)]
     pub transfer: TransferArg,
     /// Where the pressure solve puts the free surface: inside its cell (ghost fluid) or at the
-    /// air cell's centre.
-    #[arg(long, value_enum, default_value_t = SurfaceArg::SubCell)]
-    pub surface: SurfaceArg,
+    /// air cell's centre (default: the scene file's `surface`).
+    #[arg(long, value_enum)]
+    pub surface: Option<SurfaceArg>,
     /// Gravity tilt shape (default: the scene file's, else smooth). Any slosh flag turns the
     /// tilt on.
     #[arg(long, value_enum)]
@@ -290,7 +290,6 @@ impl RunArgs {
             tolerance: self.tolerance,
             max_cfl: self.max_cfl.unwrap_or(defaults.max_cfl),
             separation_iterations: self.separation.unwrap_or(defaults.separation_iterations),
-            sub_cell_surface: self.surface == SurfaceArg::SubCell,
             ..defaults
         };
         let steps = match (self.steps, self.seconds) {
@@ -466,6 +465,11 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
     }
     plan.slosh
         .apply(&mut app.world_mut().resource_mut::<SloshSettings>());
+    if let Some(surface) = args.surface {
+        app.world_mut()
+            .resource_mut::<FluidSettings>()
+            .sub_cell_surface = surface == SurfaceArg::SubCell;
+    }
     let mut csv = match &args.csv {
         Some(path) => {
             let partial = partial_path(path);

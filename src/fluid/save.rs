@@ -60,7 +60,8 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
         })
         .collect();
     let slosh = world.resource::<SloshSettings>().clone();
-    let gravity = world.resource::<super::FluidSettings>().gravity;
+    let fluid = world.resource::<super::FluidSettings>();
+    let (gravity, sub_cell_surface) = (fluid.gravity, fluid.sub_cell_surface);
     let mut spec = SceneSpec {
         resolution: loaded.resolution,
         walls: Vec::new(),
@@ -70,6 +71,7 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
         },
         bodies,
         gravity,
+        sub_cell_surface,
         slosh: slosh.enabled.then_some(Slosh {
             mode: if slosh.switch {
                 SloshMode::Switch

@@ -155,6 +155,7 @@ fn receive_scene_file(
     let Some(asset) = assets.get(id) else { return };
     let spec = asset.0.clone();
     fluid.gravity = spec.gravity;
+    fluid.sub_cell_surface = spec.sub_cell_surface;
     match spec.slosh {
         Some(s) => {
             *slosh = SloshSettings {

@@ -33,7 +33,7 @@ pub struct FluidSettings {
     /// Drift (volume) compensation in the pressure solve. Default: `true`.
     pub drift_compensation: bool,
     /// Place the free surface inside its cell (ghost fluid) rather than at the air cell's
-    /// centre. Default: `true`.
+    /// centre; a scene file sets it when it loads (`surface`). Default: `false`.
     pub sub_cell_surface: bool,
     /// Run transfers and projection; off, particles only fall and collide. Default: `true`.
     pub fluid_solve: bool,

@@ -107,6 +107,9 @@ pub struct SceneFile {
     /// Tilting gravity (default `None`).
     #[serde(default)]
     pub slosh: Option<SloshFile>,
+    /// Where the pressure solve puts the free surface: `Cell` (default) or `SubCell`.
+    #[serde(default)]
+    pub surface: Surface,
     /// Every particle of a saved session (default `None`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub snapshot: Option<Snapshot>,
@@ -120,6 +123,16 @@ pub enum Layout {
     Open,
     /// Müller's: `size` includes the walls.
     Muller,
+}
+
+/// Where the pressure solve puts the free surface.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum Surface {
+    /// At the first air cell's centre.
+    #[default]
+    Cell,
+    /// Inside its cell, where the density falls to half (ghost fluid).
+    SubCell,
 }
 
 /// See [`Packing`].
@@ -361,6 +374,7 @@ impl From<SceneFile> for SceneSpec {
                 period: s.period,
                 tilt_degrees: s.tilt,
             }),
+            sub_cell_surface: f.surface == Surface::SubCell,
             snapshot: f.snapshot.map(|s| ParticleSnapshot {
                 resolution: s.resolution,
                 time: s.time,
@@ -431,6 +445,11 @@ impl From<&SceneSpec> for SceneFile {
                 period: sl.period,
                 tilt: sl.tilt_degrees,
             }),
+            surface: if s.sub_cell_surface {
+                Surface::SubCell
+            } else {
+                Surface::Cell
+            },
             snapshot: s.snapshot.as_ref().map(|p| Snapshot {
                 resolution: p.resolution,
                 time: p.time,

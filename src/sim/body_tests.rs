@@ -80,19 +80,42 @@ fn painted_wall_holds_a_dam_break_back() {
 }
 
 #[test]
-fn water_let_through_a_wall_with_collisions_off_is_counted_as_tunnelling() {
-    let mut sim = scene(SceneKind::DamBreak, 40);
-    let h = sim.state.grid.cell_size;
-    let x = h + 1.3;
-    sim.state
-        .walls
-        .fill_box(Vec2::new(x, 0.0), Vec2::new(x + h, h + 1.5), true);
-    // Nothing stops the particles at the wall: the detector must see them pass.
-    sim.params.collisions = false;
-    let history = run(&mut sim, 2.0);
-    let tunnelled: usize = history.iter().map(|d| d.tunnelled).sum();
-    assert!(tunnelled > 0, "no crossing counted");
-    assert!(sim.positions.iter().any(|p| p.x > x + h));
+fn particle_shot_through_a_wall_is_stopped_or_with_collisions_off_counted_as_tunnelling() {
+    for collisions in [true, false] {
+        let mut sim = scene(SceneKind::Still, 40);
+        let h = sim.state.grid.cell_size;
+        // A wall one cell thick at x = 1.0 m (interior), floor to lid.
+        let x = h + 1.0;
+        sim.state
+            .walls
+            .fill_box(Vec2::new(x, 0.0), Vec2::new(x + h, 3.0), true);
+        sim.params.collisions = collisions;
+        sim.params.max_substeps = 1;
+        // The water right of the wall goes, so that the particle lands somewhere empty.
+        let keep: Vec<bool> = sim.positions.iter().map(|p| p.x < x).collect();
+        let mut it = keep.iter();
+        sim.positions.retain(|_| *it.next().unwrap());
+        let mut it = keep.iter();
+        sim.velocities.retain(|_| *it.next().unwrap());
+        sim.affine.truncate(sim.positions.len());
+        // The particle nearest the wall, at the surface, shot 3 cells right in one step.
+        let k = (0..sim.positions.len())
+            .max_by(|&a, &b| {
+                let key = |p: Vec2| p.x + p.y;
+                key(sim.positions[a]).total_cmp(&key(sim.positions[b]))
+            })
+            .unwrap();
+        sim.velocities[k] = Vec2::new(3.0 * h * 60.0, 0.0);
+        let d = *sim.step(1.0 / 60.0);
+        let past = sim.positions.iter().filter(|p| p.x > x + h).count();
+        if collisions {
+            assert_eq!(past, 0, "the wall let it through");
+            assert_eq!(d.tunnelled, 0);
+        } else {
+            assert!(past >= 1, "it never reached the far side");
+            assert!(d.tunnelled >= 1, "nothing counted: {d:?}");
+        }
+    }
 }
 
 #[test]

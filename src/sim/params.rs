@@ -79,7 +79,7 @@ pub struct FluidParams {
     pub drift_compensation: bool,
     /// Place the free surface inside its cell (ghost fluid, Gibou et al. 2002), from where the
     /// particle density falls to half the rest density, instead of at the air cell's centre.
-    /// Default: `true`.
+    /// Scene files choose it (`surface`). Default: `false`.
     pub sub_cell_surface: bool,
     /// How much of a cell's excess density drift compensation removes per step; higher corrects
     /// faster but can jitter. Default: `1.0`.
@@ -113,7 +113,7 @@ impl Default for FluidParams {
             preconditioner: Preconditioner::Multigrid,
             separation_iterations: 2,
             drift_compensation: true,
-            sub_cell_surface: true,
+            sub_cell_surface: false,
             drift_stiffness: 1.0,
             max_cfl: 5.0,
             max_substeps: 10,

@@ -121,6 +121,8 @@ pub struct SceneSpec {
     pub gravity: f32,
     /// Tilting gravity, if the scene sloshes.
     pub slosh: Option<Slosh>,
+    /// Free surface inside its cell (ghost fluid) rather than at the air cell's centre.
+    pub sub_cell_surface: bool,
     /// Saved particles; when present they replace the water boxes.
     pub snapshot: Option<ParticleSnapshot>,
 }
@@ -187,6 +189,7 @@ impl SceneSpec {
             bodies: Vec::new(),
             gravity: super::params::STANDARD_GRAVITY,
             slosh: None,
+            sub_cell_surface: false,
             snapshot: None,
         }
     }
@@ -273,6 +276,7 @@ impl SceneSpec {
             walls,
             params: FluidParams {
                 gravity: Vec2::new(0.0, -self.gravity),
+                sub_cell_surface: self.sub_cell_surface,
                 ..FluidParams::default()
             },
             dt: 1.0 / 60.0,

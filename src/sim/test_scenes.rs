@@ -29,11 +29,13 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
         SceneKind::DamBreak => {
             SceneSpec::open_tank("dam_break", Vec2::new(6.0, 2.0), 64, Vec2::new(1.0, 1.0))
         }
-        SceneKind::Still => {
-            SceneSpec::open_tank("still", Vec2::new(2.0, 1.0), 50, Vec2::new(2.0, 0.5))
-        }
+        SceneKind::Still => SceneSpec {
+            sub_cell_surface: true,
+            ..SceneSpec::open_tank("still", Vec2::new(2.0, 1.0), 50, Vec2::new(2.0, 0.5))
+        },
         SceneKind::Slosh => SceneSpec {
             slosh: Some(Slosh::default()),
+            sub_cell_surface: true,
             ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 50, Vec2::new(1.0, 0.5))
         },
         SceneKind::Float => SceneSpec {
@@ -43,6 +45,7 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
                 kind: BodyKind::Free { density: 500.0 },
                 velocity: Vec2::ZERO,
             }],
+            sub_cell_surface: true,
             ..SceneSpec::open_tank("float", Vec2::new(2.0, 1.0), 50, Vec2::new(2.0, 0.5))
         },
     }
