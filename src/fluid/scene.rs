@@ -146,9 +146,10 @@ fn receive_scene_file(
         messages.push(message.clone());
         state.error = Some(message);
     }
-    let arrived = events.read().any(|e| {
-        matches!(e, AssetEvent::LoadedWithDependencies { id: i } | AssetEvent::Modified { id: i } if *i == id)
-    });
+    // A load, and every reload after an edit, ends with one `LoadedWithDependencies` (the
+    // `Modified` that comes with a reload would rebuild the scene a second time).
+    let arrived = events.read().any(|e| e.is_loaded_with_dependencies(id));
+
     if !arrived {
         return;
     }
