@@ -1,21 +1,9 @@
 //! The `flipbox` binary as a user runs it: exit statuses, messages that name the bad flag, CSV
 //! files that are never clobbered, the NaN exit status and the scripted obstacle sweep.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+mod binary;
 
-fn flipbox(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flipbox"))
-        .args(args)
-        .output()
-        .expect("the flipbox binary runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("flipbox-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+use binary::{flipbox, scratch, stderr};
 
 /// The named columns of a `flipbox run` CSV, one `Vec` per column, every row.
 fn columns(path: &std::path::Path, names: &[&str]) -> Vec<Vec<f64>> {
@@ -32,10 +20,6 @@ fn columns(path: &std::path::Path, names: &[&str]) -> Vec<Vec<f64>> {
     at.iter()
         .map(|&c| rows.iter().map(|r| r[c]).collect())
         .collect()
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 #[test]
@@ -293,7 +277,7 @@ fn bad_clip_requests_exit_2_before_any_window_opens() {
     ];
     for (args, named) in cases {
         // No DISPLAY: had any of these opened a window, it would fail another way.
-        let out = Command::new(env!("CARGO_BIN_EXE_flipbox"))
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_flipbox"))
             .args(&args)
             .env_remove("DISPLAY")
             .env_remove("WAYLAND_DISPLAY")

@@ -1,25 +1,10 @@
 //! Scene files through the `flipbox` binary: built-in names and files run the same code, and a
 //! broken file is refused with its name, line, column and what was expected (exit status 2).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod binary;
 
-fn flipbox(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flipbox"))
-        .args(args)
-        .output()
-        .expect("the flipbox binary runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("flipbox-scene-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
+use binary::{flipbox, scratch, stderr};
+use std::path::Path;
 
 /// A CSV without its `step_ms` column.
 fn without_timing(path: &Path) -> Vec<String> {

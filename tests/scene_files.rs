@@ -2,23 +2,19 @@
 //! good one running, saving writes a file that loads back to the same set-up without ever
 //! replacing a file unasked, and a snapshot resumes bit for bit.
 
+mod binary;
 mod common;
 
 use bevy::prelude::*;
+use binary::scratch;
 use common::*;
 use flipbox::fluid::{
     FluidGrid, FluidInput, ObstacleBody, SaveOutcome, SaveRequest, SceneFileState, WallEdit,
 };
 use flipbox::prelude::*;
 use flipbox::sim::BodyKind;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("flipbox-scenes-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
 
 fn still_text() -> String {
     std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/still.ron"))

@@ -416,8 +416,9 @@ impl Walls {
     }
 
     /// The same walls on another grid: a cell there is solid if its centre lies in a solid cell
-    /// here. Positions keep their place relative to `origin` (where each grid's tank interior
-    /// starts).
+    /// here. `offset` is how far the other grid's world positions sit from this one's for the
+    /// same place in the tank (the difference of the two layouts' origins): a point `q` there is
+    /// `q − offset` here.
     pub fn resample(&self, nx: usize, ny: usize, cell_size: f32, offset: Vec2) -> Walls {
         let mut out = Walls::new(nx, ny, cell_size);
         if !self.any() {
