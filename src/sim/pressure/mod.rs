@@ -26,7 +26,7 @@ use super::{CellType, FluidParams, MacGrid, PressureSolver};
 pub struct PressureSystem {
     /// Cells across, for the vertical neighbours.
     pub nx: usize,
-    /// Diagonal: number of non-solid neighbours of each fluid cell.
+    /// Diagonal: number of non-solid neighbours of each fluid cell (zero elsewhere).
     pub diag: Vec<f32>,
     /// `1 / diag` (zero where `diag` is zero).
     pub inv_diag: Vec<f32>,
@@ -116,9 +116,11 @@ pub fn project(
     let nx = grid.nx;
     let system = &mut workspace.system;
     system.nx = nx;
-    system.diag.resize(n, 0.0);
-    system.inv_diag.resize(n, 0.0);
-    system.rhs.resize(n, 0.0);
+    // Zero outside the fluid: the solvers sweep whole stretches of cells and rely on it.
+    for v in [&mut system.diag, &mut system.inv_diag, &mut system.rhs] {
+        v.clear();
+        v.resize(n, 0.0);
+    }
     system.red.clear();
     system.black.clear();
     let drift = if params.drift_compensation && grid.rest_density > 0.0 && dt > 0.0 {
@@ -134,27 +136,25 @@ pub fn project(
         }
     }
     let sub_cell = params.sub_cell_surface;
-    let weight = |c: usize, n: usize| match grid.cell_type[n] {
+    // The colour lists serve only SOR's red-black sweeps.
+    let colours = params.solver == PressureSolver::Sor;
+    let types = &grid.cell_type;
+    let weight = |c: usize, n: usize| match types[n] {
         CellType::Solid => 0.0,
-        CellType::Fluid => 1.0,
         CellType::Air if sub_cell => 1.0 / surface_fraction(grid, c, n),
-        CellType::Air => 1.0,
+        _ => 1.0,
     };
     for &c in &grid.fluid_cells {
         let c = c as usize;
         let diag = weight(c, c - 1) + weight(c, c + 1) + weight(c, c - nx) + weight(c, c + nx);
-        system.diag[c] = diag;
-        system.rhs[c] = if diag > 0.0 {
-            drift_target(grid, c, drift) - grid.divergence(c)
-        } else {
-            0.0
-        };
         if diag == 0.0 {
-            system.inv_diag[c] = 0.0;
-        } else {
-            system.inv_diag[c] = 1.0 / diag;
-            let parity = (c % nx + c / nx) % 2;
-            if parity == 0 {
+            continue; // walled in: no equation (diag, inv_diag and rhs stay zero)
+        }
+        system.diag[c] = diag;
+        system.rhs[c] = drift_target(grid, c, drift) - grid.divergence(c);
+        system.inv_diag[c] = 1.0 / diag;
+        if colours {
+            if (c % nx + c / nx).is_multiple_of(2) {
                 system.red.push(c as u32)
             } else {
                 system.black.push(c as u32)

@@ -224,21 +224,21 @@ fn splat_velocities<const APIC: bool>(
             &mut acc.v[cv - at..cv - at + nx + 2],
             &mut acc.density[cd - at..cd - at + nx + 2],
         );
-        for (n, &o) in corners.iter().enumerate() {
-            let (mut du, mut dv) = (vel.x, vel.y);
-            if APIC {
-                let a = affine[k];
+        let (mut du, mut dv) = ([vel.x; 4], [vel.y; 4]);
+        if APIC {
+            let a = affine[k];
+            for (n, &o) in corners.iter().enumerate() {
                 let c = cu + o;
                 let node = Vec2::new((c % nx) as f32, (c / nx) as f32 + 0.5) * h;
-                du += a.x_axis.dot(node - p);
+                du[n] += a.x_axis.dot(node - p);
                 let c = cv + o;
                 let node = Vec2::new((c % nx) as f32 + 0.5, (c / nx) as f32) * h;
-                dv += a.y_axis.dot(node - p);
+                dv[n] += a.y_axis.dot(node - p);
             }
-            u[o][0] += wu[n] * du;
-            u[o][1] += wu[n];
-            v[o][0] += wv[n] * dv;
-            v[o][1] += wv[n];
+        }
+        add_pairs(u, nx, wu, du);
+        add_pairs(v, nx, wv, dv);
+        for (n, &o) in corners.iter().enumerate() {
             d[o] += wd[n];
         }
     };
@@ -249,6 +249,39 @@ fn splat_velocities<const APIC: bool>(
     };
     for (k, &p) in positions.iter().enumerate().skip(done) {
         add(k, &stencils(grid, p));
+    }
+}
+
+/// Adds `(w·value, w)` of the four corners of a bilinear stencil to the face accumulators `acc`
+/// (lower-left node first, `nx` nodes a row): per corner, `acc[o][0] += w·value` and
+/// `acc[o][1] += w`.
+///
+/// The two corners of a row are four adjacent floats, so on x86-64 each row is one SSE2
+/// read-modify-write (every x86-64 has SSE2) instead of four scalar ones: the same additions of
+/// the same products (`w·1` is `w`), so the same result as the portable loop.
+#[inline(always)]
+fn add_pairs(acc: &mut [[f32; 2]], nx: usize, w: [f32; 4], value: [f32; 4]) {
+    assert!(acc.len() >= nx + 2);
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        let ptr = acc.as_mut_ptr() as *mut f32;
+        // SAFETY: SSE2 is part of the x86-64 baseline; the corners are `acc[0..2]` and
+        // `acc[nx..nx + 2]`, inside `acc` (asserted), four floats each.
+        unsafe {
+            for (row, n) in [(0, 0), (2 * nx, 2)] {
+                let at = ptr.add(row);
+                let weights = _mm_setr_ps(w[n], w[n], w[n + 1], w[n + 1]);
+                let values = _mm_setr_ps(value[n], 1.0, value[n + 1], 1.0);
+                let sum = _mm_add_ps(_mm_loadu_ps(at), _mm_mul_ps(weights, values));
+                _mm_storeu_ps(at, sum);
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (n, o) in [0, 1, nx, nx + 1].into_iter().enumerate() {
+        acc[o][0] += w[n] * value[n];
+        acc[o][1] += w[n];
     }
 }
 

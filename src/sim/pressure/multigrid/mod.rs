@@ -38,14 +38,13 @@ const SMOOTHING: usize = 2;
 const COARSE_SWEEPS: usize = 12;
 /// Levels stop when a level would have fewer fluid cells than this (or fewer than 4 cells across).
 const COARSEST_CELLS: usize = 64;
-/// Cells a colour must have before its sweeps are handed to the executor.
-const PARALLEL_CELLS: usize = 16_384;
-/// Pieces a parallel sweep is cut into (results do not depend on it).
+/// Pieces a parallel kernel is cut into (results do not depend on it).
 const PIECES: usize = 8;
 
-const FLUID: u8 = 0;
-const AIR: u8 = 1;
-const SOLID: u8 = 2;
+// Cell kinds are bit flags, so a coarse cell's vote is the OR of its children's.
+const FLUID: u8 = 1;
+const AIR: u8 = 2;
+const SOLID: u8 = 4;
 
 /// One grid level: its cell kinds, stencil and vectors.
 #[derive(Clone, Debug, Default)]
@@ -53,12 +52,17 @@ struct Level {
     nx: usize,
     ny: usize,
     kind: Vec<u8>,
+    /// Zero outside the fluid.
     diag: Vec<f32>,
+    /// Zero outside the fluid, so a dense update leaves non-fluid cells at zero.
     inv_diag: Vec<f32>,
-    red: Vec<u32>,
-    black: Vec<u32>,
     /// Fluid cells in row order.
     cells: Vec<u32>,
+    /// For each row, the columns `[lo, hi)` from its first fluid cell to just past its last
+    /// (`lo == hi` for a row without fluid): what the smoothing kernels sweep.
+    spans: Vec<[u32; 2]>,
+    /// The spans' lengths, summed.
+    span_cells: usize,
     x: Vec<f32>,
     b: Vec<f32>,
     r: Vec<f32>,
@@ -74,43 +78,50 @@ impl Level {
         let n = nx * ny;
         self.kind.clear();
         self.kind.resize(n, SOLID);
-        // Only `x` is read outside the fluid cells (a neighbour's value, zero there); the
-        // stencil, `b` and `r` are written before they are read, cell by cell.
-        self.x.clear();
-        self.x.resize(n, 0.0);
-        for v in [&mut self.diag, &mut self.inv_diag, &mut self.b, &mut self.r] {
+        // `x`, the stencil and `b` are read across each row's span, so they are zero outside the
+        // fluid; `r` is written across the spans before it is read.
+        for v in [&mut self.x, &mut self.diag, &mut self.inv_diag] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        for v in [&mut self.b, &mut self.r] {
             v.resize(n, 0.0);
         }
     }
 
-    /// Builds the stencil and the colour lists from `kind`.
+    /// Builds the stencil, the fluid cell list and the row spans from `kind`.
     fn build_stencil(&mut self) {
         let nx = self.nx;
-        self.red.clear();
-        self.black.clear();
         self.cells.clear();
+        self.spans.clear();
+        self.spans.resize(self.ny, [0, 0]);
+        self.span_cells = 0;
         for j in 1..self.ny - 1 {
+            let (mut lo, mut hi) = (0, 0);
+            let row = j * nx;
             for i in 1..nx - 1 {
-                let c = i + j * nx;
+                let c = row + i;
                 if self.kind[c] != FLUID {
                     continue;
                 }
-                let open = |k: usize| (self.kind[k] != SOLID) as u32 as f32;
-                let diag = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
-                self.diag[c] = diag;
+                let k = &self.kind;
+                let open = |k: u8| (k != SOLID) as u32 as f32;
+                let diag = open(k[c - 1]) + open(k[c + 1]) + open(k[c - nx]) + open(k[c + nx]);
                 if diag == 0.0 {
                     // Walled in on all sides: no equation.
                     self.kind[c] = SOLID;
                     continue;
                 }
+                self.diag[c] = diag;
                 self.inv_diag[c] = 1.0 / diag;
                 self.cells.push(c as u32);
-                if (i + j) % 2 == 0 {
-                    self.red.push(c as u32);
-                } else {
-                    self.black.push(c as u32);
+                if lo == hi {
+                    lo = i;
                 }
+                hi = i + 1;
             }
+            self.spans[j] = [lo as u32, hi as u32];
+            self.span_cells += hi - lo;
         }
     }
 }
@@ -171,29 +182,35 @@ impl Multigrid {
             let (fine, coarse) = (&done[used - 1], &mut rest[0]);
             let fine: &Level = fine;
             coarse.resize(cnx, cny);
-            // Children vote: any air makes the parent air, else any fluid makes it fluid.
-            for k in coarse.kind.iter_mut() {
-                *k = u8::MAX;
-            }
-            for j in 0..fny {
-                for i in 0..fnx {
-                    let child = fine.kind[i + j * fnx];
-                    let c = parent(i) + parent(j) * cnx;
-                    let k = &mut coarse.kind[c];
-                    *k = match (*k, child) {
-                        (_, AIR) | (AIR, _) => AIR,
-                        (_, FLUID) | (FLUID, _) => FLUID,
-                        _ => SOLID,
+            // Children vote: any air makes the parent air, else any fluid makes it fluid. Coarse
+            // cell `I ≥ 1` covers fine cells `2I − 2` and `2I − 1` (see `parent`); the ring and
+            // cells without children stay solid.
+            // A repeated child (past the fine grid's last row or column) changes no OR.
+            const VOTE: [u8; 8] = {
+                let mut t = [SOLID; 8];
+                let mut v = 0;
+                while v < 8 {
+                    t[v] = if v as u8 & AIR != 0 {
+                        AIR
+                    } else if v as u8 & FLUID != 0 {
+                        FLUID
+                    } else {
+                        SOLID
                     };
+                    v += 1;
                 }
-            }
-            for j in 0..cny {
-                for i in 0..cnx {
-                    let c = i + j * cnx;
-                    let ring = i == 0 || j == 0 || i == cnx - 1 || j == cny - 1;
-                    if ring || coarse.kind[c] == u8::MAX {
-                        coarse.kind[c] = SOLID;
-                    }
+                t
+            };
+            for cj in 1..cny - 1 {
+                let (j0, j1) = (2 * cj - 2, (2 * cj - 1).min(fny - 1));
+                if j0 >= fny {
+                    break;
+                }
+                let (r0, r1) = (&fine.kind[j0 * fnx..][..fnx], &fine.kind[j1 * fnx..][..fnx]);
+                let out = &mut coarse.kind[cj * cnx..][..cnx];
+                for (ci, k) in out.iter_mut().enumerate().take(cnx - 1).skip(1) {
+                    let (i0, i1) = (2 * ci - 2, (2 * ci - 1).min(fnx - 1));
+                    *k = VOTE[((r0[i0] | r0[i1] | r1[i0] | r1[i1]) & 7) as usize];
                 }
             }
             coarse.build_stencil();
@@ -201,7 +218,8 @@ impl Multigrid {
             fine.links.clear();
             // Row order, as `cells` was built.
             for j in 1..fny - 1 {
-                for i in 1..fnx - 1 {
+                let [lo, hi] = fine.spans[j].map(|v| v as usize);
+                for i in lo..hi {
                     if fine.kind[i + j * fnx] == FLUID {
                         fine.links.push(stencil(i, j, coarse).map(|k| k as u32));
                     }

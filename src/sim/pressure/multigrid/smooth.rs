@@ -1,105 +1,454 @@
-//! Smoothing: red-black Gauss–Seidel half-sweeps, in place and in parallel, and the residual.
+//! Smoothing: red-black Gauss–Seidel half-sweeps and the residual, row by row.
+//!
+//! Each row is swept densely over its *span*, from its first fluid cell to its last, instead of
+//! through a list of cell indices: the loads are contiguous, so where the CPU has AVX2 eight
+//! cells go through one register (the binary targets baseline x86-64, so the kernel is chosen at
+//! run time, as the transfers' kernels are). Cells of the span that are not fluid have
+//! `inv_diag = 0` and `b = 0`, so the update leaves them at zero; a half-sweep writes only cells
+//! of its colour (masked stores), so it never touches a cell another row's job reads.
+//!
+//! Both kernels perform the same operations in the same order as the portable loops and use no
+//! fused multiply-add, so results are bit-identical on any CPU and any number of threads. A
+//! microbenchmark at res 200 (36,000 fluid cells) put the index-list sweep at 3.5 ns a cell and
+//! the residual at 4.6 ns.
 
-use super::{Level, PARALLEL_CELLS, PIECES};
+use super::{Level, PIECES};
 use crate::sim::parallel::{Executor, Job};
 
-/// A level's `x`, written at disjoint cells by several jobs at once.
+/// Span cells (summed over a level's rows) before a kernel is cut into row bands for the
+/// executor: below this a dense pass takes a few tens of microseconds, less than handing it out.
+pub(super) const PARALLEL_SPAN: usize = 262_144;
+
+/// A level's vector, written at disjoint cells by several jobs at once.
 #[derive(Clone, Copy)]
-struct SharedX {
-    ptr: *mut f32,
-    len: usize,
-}
+struct Shared(*mut f32);
 
-// SAFETY: jobs share a `SharedX` only within one half-sweep, where each writes its own cells of
-// one colour and reads only cells of the other colour (see `sweep`): no location is written by
-// two jobs, or written by one while another reads it.
-unsafe impl Send for SharedX {}
-unsafe impl Sync for SharedX {}
+// SAFETY: jobs share a `Shared` only within one kernel call, where each writes cells of its own
+// rows only (of one colour, for a half-sweep) and reads only cells no job writes during the call
+// (see `sweep` and `residual`).
+unsafe impl Send for Shared {}
+unsafe impl Sync for Shared {}
 
-impl SharedX {
-    /// The start of `x` (a method, so closures capture the whole `SharedX`, not the bare
-    /// pointer).
+impl Shared {
+    /// The start of the vector (a method, so closures capture the whole `Shared`).
     fn ptr(self) -> *mut f32 {
-        self.ptr
+        self.0
     }
 }
 
-/// One Gauss–Seidel half-sweep over the red (or black) cells, in place.
-///
-/// A cell's update reads only its four neighbours, which are of the other colour (or outside the
-/// fluid, where `x` stays zero), so the cells of one colour can be updated in any order or all
-/// at once with the same result. Big colours are cut into [`PIECES`] runs that the executor runs
-/// concurrently, each writing straight into `x`.
-pub(super) fn sweep(level: &mut Level, red: bool, exec: &impl Executor) {
-    let Level {
-        nx,
-        inv_diag,
-        red: reds,
-        black,
-        x,
-        b,
-        ..
-    } = level;
-    let cells: &[u32] = if red { reds } else { black };
-    let nx = *nx;
-    if cells.len() < PARALLEL_CELLS || exec.threads() == 1 {
-        for &c in cells {
-            let c = c as usize;
-            x[c] = (b[c] + x[c - 1] + x[c + 1] + x[c - nx] + x[c + nx]) * inv_diag[c];
+/// Whether the AVX2 kernels can run here.
+fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Which kernels run, and when they go to the executor.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Kernels {
+    /// Whether the AVX2 kernels run (only where the CPU has AVX2).
+    avx2: bool,
+    /// Span cells from which a kernel is cut into row bands.
+    parallel_span: usize,
+}
+
+impl Kernels {
+    /// The fastest this CPU offers, parallel from [`PARALLEL_SPAN`].
+    pub(super) fn best() -> Self {
+        Self {
+            avx2: avx2(),
+            parallel_span: PARALLEL_SPAN,
         }
+    }
+}
+
+/// Runs `row(j)` for every row with a span, in bands of rows on `exec` when the level is big.
+fn for_rows(level: &Level, exec: &impl Executor, kernels: Kernels, row: impl Fn(usize) + Sync) {
+    let ny = level.ny;
+    if level.span_cells < kernels.parallel_span || exec.threads() == 1 {
+        (1..ny - 1).for_each(row);
         return;
     }
-    // Every cell is inside the level's solid ring, so all four neighbours are in bounds; the
-    // cells are in row order, so checking each run's ends checks them all.
-    let len = x.len();
-    let shared = SharedX {
-        ptr: x.as_mut_ptr(),
-        len,
-    };
-    let (b, inv_diag) = (&b[..], &inv_diag[..]);
-    let per = cells.len().div_ceil(PIECES);
-    let jobs: Vec<Job> = cells
-        .chunks(per)
-        .map(|piece| {
-            let (first, last) = (piece[0] as usize, piece[piece.len() - 1] as usize);
-            assert!(first >= nx && last + nx < shared.len && first <= last);
-            Box::new(move || {
-                let p = shared.ptr();
-                for &c in piece {
-                    let c = c as usize;
-                    // SAFETY: `nx <= c < len − nx` (checked above for the run's ends, and the
-                    // run is sorted), so every offset is inside `x`. This job alone writes `c`
-                    // in this half-sweep, and no job writes the neighbours it reads (they are of
-                    // the other colour or outside the fluid), so nothing races.
-                    // (The sum runs in the serial loop's order, for bit-identical results.)
-                    unsafe {
-                        let sum = b[c]
-                            + p.add(c - 1).read()
-                            + p.add(c + 1).read()
-                            + p.add(c - nx).read()
-                            + p.add(c + nx).read();
-                        p.add(c).write(sum * inv_diag[c]);
-                    }
-                }
-            }) as Job
+    let row = &row;
+    let per = (ny - 2).div_ceil(PIECES);
+    let jobs: Vec<Job> = (1..ny - 1)
+        .step_by(per)
+        .map(|j0| {
+            let j1 = (j0 + per).min(ny - 1);
+            Box::new(move || (j0..j1).for_each(row)) as Job
         })
         .collect();
     exec.run(jobs);
 }
 
-/// `r ← b − A·x` over the fluid cells (zero elsewhere).
-pub(super) fn residual(level: &mut Level, _exec: &impl Executor) {
+/// One Gauss–Seidel half-sweep over the red (`(i + j)` even) or black cells, in place.
+///
+/// A cell's update reads only its four neighbours, which are of the other colour (or outside the
+/// fluid, where `x` stays zero), so the cells of one colour can be updated in any order or all at
+/// once with the same result.
+pub(super) fn sweep(level: &mut Level, red: bool, exec: &impl Executor) {
+    sweep_with(level, red, exec, Kernels::best());
+}
+
+/// [`sweep`] with the given kernels.
+fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kernels) {
+    let want = if red { 0 } else { 1 };
     let nx = level.nx;
-    let Level {
-        cells,
-        diag,
-        x,
-        b,
-        r,
-        ..
-    } = level;
-    for &c in cells.iter() {
-        let c = c as usize;
-        r[c] = b[c] - (diag[c] * x[c] - (x[c - 1] + x[c + 1] + x[c - nx] + x[c + nx]));
+    // Every span lies inside the level's solid ring, so all neighbours are in bounds.
+    assert!(level.x.len() == nx * level.ny && level.b.len() == level.x.len());
+    assert!(level.inv_diag.len() == level.x.len() && level.spans.len() == level.ny);
+    let x = Shared(level.x.as_mut_ptr());
+    let (b, inv, spans) = (&level.b[..], &level.inv_diag[..], &level.spans[..]);
+    let fast = kernels.avx2;
+    for_rows(level, exec, kernels, |j| {
+        let [lo, hi] = spans[j].map(|v| v as usize);
+        if lo >= hi {
+            return;
+        }
+        debug_assert!(lo >= 1 && hi < nx);
+        // SAFETY: `1 <= lo < hi <= nx − 1` and `1 <= j < ny − 1` (the ring), so every cell and
+        // neighbour touched is inside the vectors (asserted to be `nx·ny` long). This row's job
+        // alone writes its cells of colour `want`; the neighbours it reads are of the other
+        // colour, which no job writes in this half-sweep.
+        unsafe {
+            let row = Row {
+                x: x.ptr(),
+                b: b.as_ptr(),
+                inv: inv.as_ptr(),
+                nx,
+                first: j * nx + lo,
+                end: j * nx + hi,
+                // Lane `k` from the span's start is of colour `want` if `(lo + j + k) % 2 == want`.
+                offset: (lo + j + want) % 2,
+            };
+            #[cfg(target_arch = "x86_64")]
+            if fast {
+                row.sweep_avx2();
+                return;
+            }
+            let _ = fast;
+            row.sweep_from(row.first);
+        }
+    });
+}
+
+/// `r ← b − A·x` over each row's span (zero at the span's cells that are not fluid).
+pub(super) fn residual(level: &mut Level, exec: &impl Executor) {
+    residual_with(level, exec, Kernels::best());
+}
+
+/// [`residual`] with the given kernels.
+fn residual_with(level: &mut Level, exec: &impl Executor, kernels: Kernels) {
+    let nx = level.nx;
+    let n = nx * level.ny;
+    assert!(level.x.len() == n && level.b.len() == n && level.r.len() == n);
+    assert!(level.diag.len() == n && level.inv_diag.len() == n && level.spans.len() == level.ny);
+    let r = Shared(level.r.as_mut_ptr());
+    let (x, b, diag, inv, spans) = (
+        &level.x[..],
+        &level.b[..],
+        &level.diag[..],
+        &level.inv_diag[..],
+        &level.spans[..],
+    );
+    let fast = kernels.avx2;
+    for_rows(level, exec, kernels, |j| {
+        let [lo, hi] = spans[j].map(|v| v as usize);
+        if lo >= hi {
+            return;
+        }
+        let (first, end) = (j * nx + lo, j * nx + hi);
+        // SAFETY: as in `sweep`: the span and its neighbours are inside the vectors; this row's
+        // job alone writes its stretch of `r`, and nothing writes `x` during the call.
+        unsafe {
+            let r = r.ptr();
+            let mut c = first;
+            #[cfg(target_arch = "x86_64")]
+            if fast {
+                c = residual_avx2(
+                    r,
+                    x.as_ptr(),
+                    b.as_ptr(),
+                    diag.as_ptr(),
+                    inv.as_ptr(),
+                    nx,
+                    c,
+                    end,
+                );
+            }
+            let _ = fast;
+            while c < end {
+                let s = x[c - 1] + x[c + 1] + x[c - nx] + x[c + nx];
+                let v = b[c] - (diag[c] * x[c] - s);
+                r.add(c).write(if inv[c] != 0.0 { v } else { 0.0 });
+                c += 1;
+            }
+        }
+    });
+}
+
+/// One row of a half-sweep: cells `first..end`, of which those at an even distance from
+/// `first + offset` are updated.
+struct Row {
+    x: *mut f32,
+    b: *const f32,
+    inv: *const f32,
+    nx: usize,
+    first: usize,
+    end: usize,
+    offset: usize,
+}
+
+impl Row {
+    /// The portable loop from cell `from` (a cell at the same colour phase as `first`).
+    ///
+    /// # Safety
+    /// `from..end` and their four neighbours must be inside the vectors, and no other thread may
+    /// access the updated cells or write their neighbours.
+    unsafe fn sweep_from(&self, from: usize) {
+        let (x, nx) = (self.x, self.nx);
+        let mut c = from + self.offset;
+        // SAFETY: the caller's contract.
+        unsafe {
+            while c < self.end {
+                let sum = *self.b.add(c)
+                    + x.add(c - 1).read()
+                    + x.add(c + 1).read()
+                    + x.add(c - nx).read()
+                    + x.add(c + nx).read();
+                x.add(c).write(sum * *self.inv.add(c));
+                c += 2;
+            }
+        }
+    }
+
+    /// Eight cells at a time with masked stores, then the portable loop for the rest.
+    ///
+    /// # Safety
+    /// As [`Row::sweep_from`], and the CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sweep_avx2(&self) {
+        use std::arch::x86_64::*;
+        let (x, nx) = (self.x, self.nx);
+        let lanes = |k: i32| -> i32 {
+            if (k as usize) % 2 == self.offset {
+                -1
+            } else {
+                0
+            }
+        };
+        let mask = _mm256_setr_epi32(
+            lanes(0),
+            lanes(1),
+            lanes(2),
+            lanes(3),
+            lanes(4),
+            lanes(5),
+            lanes(6),
+            lanes(7),
+        );
+        let mut c = self.first;
+        // SAFETY: the caller's contract; a block reads `x[c − 1 ..= c + 8]`, inside the span's
+        // neighbourhood because `c + 8 <= end`.
+        //
+        // Each block's left neighbours `x[c − 1 ..]` are loaded before the previous block's
+        // store, so no load waits on a masked store it overlaps (a store-forwarding stall that
+        // made this loop no faster than the portable one). The early load can only see a stale
+        // value in a lane of this colour, and such lanes feed only lanes the mask discards: an
+        // updated cell's neighbours are all of the other colour.
+        unsafe {
+            let mut left = _mm256_setzero_ps();
+            if c + 8 <= self.end {
+                left = _mm256_loadu_ps(x.add(c - 1));
+            }
+            while c + 8 <= self.end {
+                let mut sum = _mm256_loadu_ps(self.b.add(c));
+                sum = _mm256_add_ps(sum, left);
+                sum = _mm256_add_ps(sum, _mm256_loadu_ps(x.add(c + 1)));
+                sum = _mm256_add_ps(sum, _mm256_loadu_ps(x.add(c - nx)));
+                sum = _mm256_add_ps(sum, _mm256_loadu_ps(x.add(c + nx)));
+                let v = _mm256_mul_ps(sum, _mm256_loadu_ps(self.inv.add(c)));
+                if c + 16 <= self.end {
+                    left = _mm256_loadu_ps(x.add(c + 7));
+                }
+                _mm256_maskstore_ps(x.add(c), mask, v);
+                c += 8;
+            }
+            // Eight is even, so `c` keeps the colour phase of `first`.
+            self.sweep_from(c);
+        }
+    }
+}
+
+/// The residual of cells `first..` in blocks of eight; returns where the portable loop goes on.
+///
+/// # Safety
+/// The cells up to the returned index and their four neighbours must be inside the vectors, no
+/// other thread may access those cells of `r`, and the CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the level's vectors and the row's bounds"
+)]
+unsafe fn residual_avx2(
+    r: *mut f32,
+    x: *const f32,
+    b: *const f32,
+    diag: *const f32,
+    inv: *const f32,
+    nx: usize,
+    mut c: usize,
+    end: usize,
+) -> usize {
+    use std::arch::x86_64::*;
+    let zero = _mm256_setzero_ps();
+    // SAFETY: the caller's contract; a block touches `c − nx ..= c + 7 + nx`.
+    unsafe {
+        while c + 8 <= end {
+            let mut s = _mm256_loadu_ps(x.add(c - 1));
+            s = _mm256_add_ps(s, _mm256_loadu_ps(x.add(c + 1)));
+            s = _mm256_add_ps(s, _mm256_loadu_ps(x.add(c - nx)));
+            s = _mm256_add_ps(s, _mm256_loadu_ps(x.add(c + nx)));
+            let ax = _mm256_sub_ps(
+                _mm256_mul_ps(_mm256_loadu_ps(diag.add(c)), _mm256_loadu_ps(x.add(c))),
+                s,
+            );
+            let v = _mm256_sub_ps(_mm256_loadu_ps(b.add(c)), ax);
+            let fluid = _mm256_cmp_ps::<_CMP_NEQ_UQ>(_mm256_loadu_ps(inv.add(c)), zero);
+            _mm256_storeu_ps(r.add(c), _mm256_and_ps(v, fluid));
+            c += 8;
+        }
+    }
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::Multigrid;
+    use super::super::tests_support::pool;
+    use super::*;
+    use crate::sim::CellType;
+    use crate::sim::parallel::{ScopedThreads, Serial};
+
+    /// The finest level of a pool with holes: air pockets and a solid block inside the water,
+    /// so spans hold cells that are not fluid; `x` and `b` pseudo-random on the fluid.
+    fn holey_level() -> Level {
+        let (nx, ny) = (203, 121);
+        let (mut system, mut types) = pool(nx, ny, 90);
+        for j in 30..45 {
+            for i in 60..75 {
+                types[i + j * nx] = CellType::Solid;
+            }
+        }
+        for k in 0..40 {
+            let c = (17 + k * 13) + (20 + k % 60) * nx;
+            types[c] = CellType::Air;
+        }
+        for c in 0..nx * ny {
+            system.diag[c] = 0.0;
+            if types[c] == CellType::Fluid {
+                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
+                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+            }
+        }
+        let mut mg = Multigrid::default();
+        mg.build(&system, &types, ny);
+        let mut level = mg.levels.swap_remove(0);
+        for &c in &level.cells {
+            let c = c as usize;
+            level.x[c] = ((c * 7919) % 211) as f32 / 211.0 - 0.5;
+            level.b[c] = ((c * 104_729) % 197) as f32 / 197.0 - 0.5;
+        }
+        assert!(
+            level.span_cells > level.cells.len(),
+            "no holes in the spans"
+        );
+        level
+    }
+
+    #[test]
+    fn dense_sweeps_and_residuals_agree_bit_for_bit_on_every_kernel_and_executor() {
+        let run = |kernels: Kernels, threads: bool| {
+            let mut level = holey_level();
+            for red in [true, false, false, true] {
+                if threads {
+                    sweep_with(&mut level, red, &ScopedThreads, kernels);
+                } else {
+                    sweep_with(&mut level, red, &Serial, kernels);
+                }
+            }
+            if threads {
+                residual_with(&mut level, &ScopedThreads, kernels);
+            } else {
+                residual_with(&mut level, &Serial, kernels);
+            }
+            (level.x, level.r, level.cells, level.kind)
+        };
+        let portable = Kernels {
+            avx2: false,
+            parallel_span: usize::MAX,
+        };
+        let reference = run(portable, false);
+        let parallel = |k: Kernels| Kernels {
+            parallel_span: 0,
+            ..k
+        };
+        for (kernels, threads) in [
+            (Kernels::best(), false),
+            (parallel(portable), true),
+            (parallel(Kernels::best()), true),
+        ] {
+            let out = run(kernels, threads);
+            assert!(
+                out.0
+                    .iter()
+                    .zip(&reference.0)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "x differs with {kernels:?}, threads {threads}"
+            );
+            assert!(
+                out.1
+                    .iter()
+                    .zip(&reference.1)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "r differs with {kernels:?}, threads {threads}"
+            );
+        }
+        // Cells that are not fluid stay at zero, and the residual is zero there.
+        let (x, r, cells, kind) = reference;
+        assert!(cells.len() > 10_000);
+        for c in 0..x.len() {
+            if kind[c] != super::super::FLUID {
+                assert_eq!(x[c], 0.0, "x at non-fluid cell {c}");
+                assert_eq!(r[c], 0.0, "residual at non-fluid cell {c}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_half_sweep_is_gauss_seidel_on_its_colour_only() {
+        let mut level = holey_level();
+        let before = level.x.clone();
+        sweep(&mut level, true, &Serial);
+        let nx = level.nx;
+        for &c in &level.cells {
+            let c = c as usize;
+            let (i, j) = (c % nx, c / nx);
+            if (i + j) % 2 == 0 {
+                let expect =
+                    (level.b[c] + before[c - 1] + before[c + 1] + before[c - nx] + before[c + nx])
+                        * level.inv_diag[c];
+                assert_eq!(level.x[c], expect, "red cell {c}");
+            } else {
+                assert_eq!(level.x[c], before[c], "black cell {c} moved");
+            }
+        }
     }
 }
