@@ -36,6 +36,9 @@ pub(super) struct Config {
     pub(super) settings: FluidSettings,
     pub(super) resolution: u32,
     pub(super) is_default: bool,
+    /// Where every scene puts the free surface (`Some(true)`: inside its cell), over what each
+    /// scene file chooses; `None` keeps the files' choices.
+    pub(super) surface: Option<bool>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -64,6 +67,19 @@ fn run_scene(
     steps: u64,
     keep_below: Option<f32>,
 ) -> Vec<StepDiagnostics> {
+    run_scene_with(settings, scene, resolution, steps, keep_below, None)
+}
+
+/// [`run_scene`], with the free surface forced inside its cell or at the air cell's centre when
+/// `surface` says so.
+fn run_scene_with(
+    settings: &FluidSettings,
+    scene: SceneKind,
+    resolution: u32,
+    steps: u64,
+    keep_below: Option<f32>,
+    surface: Option<bool>,
+) -> Vec<StepDiagnostics> {
     let slosh = SloshSettings {
         enabled: scene == SceneKind::Slosh,
         ..default()
@@ -75,6 +91,11 @@ fn run_scene(
         1.0 / 60.0,
     )
     .expect("the built-in scenes load (tested)");
+    if let Some(sub_cell) = surface {
+        app.world_mut()
+            .resource_mut::<FluidSettings>()
+            .sub_cell_surface = sub_cell;
+    }
     app.world_mut().run_schedule(FixedMain);
     if let Some(fraction) = keep_below {
         // Thin the water block to vary the particle count on a fixed grid.
@@ -126,36 +147,40 @@ fn mean_stages(history: &[StepDiagnostics]) -> StageTimes {
 }
 
 fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
-    let tank = run_scene(
+    let tank = run_scene_with(
         &c.settings,
         SceneKind::Tank,
         c.resolution,
         sizes.warmup + sizes.timed,
         None,
+        c.surface,
     );
     let timed = &tank[sizes.warmup as usize..];
     let small = (c.resolution / 2).max(16);
-    let slosh = run_scene(
+    let slosh = run_scene_with(
         &c.settings,
         SceneKind::Slosh,
         small,
         (sizes.slosh_seconds * 60.0) as u64,
         None,
+        c.surface,
     );
     let v0 = slosh.first().map(|d| d.volume_ratio).unwrap_or(1.0);
-    let still = run_scene(
+    let still = run_scene_with(
         &c.settings,
         SceneKind::Still,
         small,
         (sizes.still_seconds * 60.0) as u64,
         None,
+        c.surface,
     );
-    let dam = run_scene(
+    let dam = run_scene_with(
         &c.settings,
         SceneKind::DamBreak,
         (c.resolution * 64 / 100).max(16),
         30,
         None,
+        c.surface,
     );
     let front = dam.last().map(|d| d.front_x).unwrap_or(0.0);
     Measured {
@@ -180,6 +205,7 @@ fn configs(quick: bool) -> Vec<Config> {
         settings: d.clone(),
         resolution: 100,
         is_default: true,
+        surface: None,
     }];
     let sor: &[u32] = if quick {
         &[20, 50]
@@ -197,6 +223,7 @@ fn configs(quick: bool) -> Vec<Config> {
             },
             resolution: 100,
             is_default: false,
+            surface: None,
         });
     }
     let tols: &[f32] = if quick { &[1e-3] } else { &[1e-3, 1e-4, 1e-5] };
@@ -210,6 +237,7 @@ fn configs(quick: bool) -> Vec<Config> {
             },
             resolution: 100,
             is_default: false,
+            surface: None,
         });
     }
     if !quick {
@@ -249,6 +277,7 @@ fn configs(quick: bool) -> Vec<Config> {
                 settings: s,
                 resolution: 100,
                 is_default: false,
+                surface: None,
             });
         }
         for (label, cfl) in [("max CFL 1", 1.0), ("max CFL 2", 2.0)] {
@@ -261,6 +290,20 @@ fn configs(quick: bool) -> Vec<Config> {
                 },
                 resolution: 100,
                 is_default: false,
+                surface: None,
+            });
+        }
+    }
+    if !quick {
+        // The free-surface boundary (issue #11) on every scene, over the scene files' choices.
+        for (label, sub_cell) in [("cell surface", false), ("sub-cell surface", true)] {
+            out.push(Config {
+                label: label.into(),
+                group: "boundary",
+                settings: d.clone(),
+                resolution: 100,
+                is_default: false,
+                surface: Some(sub_cell),
             });
         }
     }
@@ -272,6 +315,7 @@ fn configs(quick: bool) -> Vec<Config> {
             settings: d.clone(),
             resolution: r,
             is_default: false,
+            surface: None,
         });
     }
     out
@@ -539,4 +583,28 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
     );
     let _ = writeln!(summary, "published figures:\n{figures}");
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_boundary_point_forces_its_free_surface_on_every_scene() {
+        // The still scene's file asks for the sub-cell surface: forcing it changes nothing,
+        // forcing the cell-centre surface changes the run.
+        let d = FluidSettings::default();
+        let run = |surface| run_scene_with(&d, SceneKind::Still, 24, 30, None, surface);
+        let speeds = |h: &[StepDiagnostics]| h.iter().map(|d| d.rms_speed).collect::<Vec<_>>();
+        let (file, sub_cell, cell) = (run(None), run(Some(true)), run(Some(false)));
+        assert_eq!(speeds(&file), speeds(&sub_cell));
+        assert_ne!(speeds(&file), speeds(&cell));
+        // And the chart has both boundary points.
+        let labels: Vec<String> = configs(false)
+            .into_iter()
+            .filter(|c| c.group == "boundary")
+            .map(|c| c.label)
+            .collect();
+        assert_eq!(labels, ["cell surface", "sub-cell surface"]);
+    }
 }

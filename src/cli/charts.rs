@@ -239,6 +239,7 @@ fn group_colour(group: &str) -> RGBColor {
         "solver" => RGBColor(31, 119, 180),
         "transfer" => RGBColor(44, 160, 44),
         "substeps" => RGBColor(148, 103, 189),
+        "boundary" => RGBColor(140, 86, 75),
         _ => RGBColor(255, 127, 14),
     }
 }
