@@ -38,7 +38,7 @@ pub struct AccuracyRow {
 }
 
 /// `steps` fixed steps of `kind` at `resolution`; `slosh` replaces the file's tilt when given.
-fn history(
+pub(super) fn history(
     kind: SceneKind,
     resolution: u32,
     settings: &FluidSettings,

@@ -373,7 +373,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         + 4 * fills.len()
         + stage_res.len()
         + stability_cases.len()
-        + 2;
+        + 3;
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}")
@@ -562,6 +562,27 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         "accuracy_resolution",
         (1400, 1000),
         &super::accuracy::AccuracyChart(&rows),
+    )?;
+    bar.inc(1);
+
+    // Which stage takes the waves' energy (res 50, the slosh scene's default).
+    let variants = super::ablation::variants();
+    let variants = if args.quick {
+        &variants[..2]
+    } else {
+        &variants[..]
+    };
+    let volume_seconds = if args.quick { 10.0 } else { 60.0 };
+    let rows = super::ablation::measure(variants, 50, volume_seconds, |m| {
+        bar.set_message(m.to_string())
+    })?;
+    std::fs::write(args.out.join("ablation.csv"), super::ablation::csv(&rows))
+        .map_err(|e| e.to_string())?;
+    both(
+        &args.out,
+        "ablation",
+        (1400, 620),
+        &super::ablation::AblationChart(&rows),
     )?;
     bar.inc(1);
 

@@ -1,5 +1,6 @@
 //! The command line: no subcommand opens the sandbox; `run` simulates headless.
 
+mod ablation;
 mod accuracy;
 pub mod bench;
 mod charts;

@@ -1,0 +1,282 @@
+//! Which stage takes the waves' energy: the slosh measure of [`super::accuracy`] with one
+//! setting changed at a time (issue #11's ablation).
+//!
+//! Water in a 1 m tank barely damps, so whatever makes the first sloshing mode die in a few
+//! periods is numerical. Each row runs the `slosh` scene at res 50 (its default, with its
+//! sub-cell free surface) tilted 3° at once, and reports the amplitude kept after about five
+//! periods and the period against linear theory; a long run of the scene's own sloshing gives
+//! the lowest volume ratio, because a variant that keeps the wave by letting the water compress
+//! is no answer.
+
+use super::accuracy::{history, slosh_figures};
+use super::charts::Chart;
+use crate::fluid::{FluidSettings, SloshSettings};
+use crate::sim::SceneKind;
+use crate::sim::scene::resonant_period;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// One variant, measured.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AblationRow {
+    /// What was changed from the defaults.
+    pub label: &'static str,
+    /// Slosh amplitude kept after about five periods, fraction.
+    pub kept: f32,
+    /// Period error against linear theory, fraction.
+    pub period_error: f32,
+    /// Lowest volume ratio over the long sloshing run.
+    pub volume_min: f32,
+}
+
+/// The variants: the defaults (with the slosh scene's sub-cell surface), then one change each.
+pub fn variants() -> Vec<(&'static str, FluidSettings)> {
+    let d = FluidSettings {
+        sub_cell_surface: true,
+        ..FluidSettings::default()
+    };
+    vec![
+        ("defaults", d.clone()),
+        (
+            "separation off",
+            FluidSettings {
+                separation_iterations: 0,
+                ..d.clone()
+            },
+        ),
+        (
+            "separation 6 passes",
+            FluidSettings {
+                separation_iterations: 6,
+                ..d.clone()
+            },
+        ),
+        (
+            "FLIP 1.0",
+            FluidSettings {
+                flip_ratio: 1.0,
+                ..d.clone()
+            },
+        ),
+        (
+            "APIC",
+            FluidSettings {
+                apic: true,
+                ..d.clone()
+            },
+        ),
+        (
+            "APIC, separation off",
+            FluidSettings {
+                apic: true,
+                separation_iterations: 0,
+                ..d.clone()
+            },
+        ),
+        (
+            "drift compensation off",
+            FluidSettings {
+                drift_compensation: false,
+                ..d.clone()
+            },
+        ),
+        (
+            "PCG 1e-4",
+            FluidSettings {
+                tolerance: 1e-4,
+                ..d.clone()
+            },
+        ),
+        (
+            "cell-centre surface",
+            FluidSettings {
+                sub_cell_surface: false,
+                ..d
+            },
+        ),
+    ]
+}
+
+/// Measures `variants` at `resolution`, with `volume_seconds` of the scene's own sloshing for
+/// the volume.
+pub fn measure(
+    variants: &[(&'static str, FluidSettings)],
+    resolution: u32,
+    volume_seconds: f64,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<AblationRow>, String> {
+    let theory = resonant_period(1.0, 0.5, 9.81);
+    let tilt = SloshSettings {
+        enabled: true,
+        switch: true,
+        period: 1000.0,
+        tilt_degrees: 3.0,
+    };
+    let mut rows = Vec::new();
+    for (label, settings) in variants {
+        progress(&format!("ablation: {label}"));
+        let slosh = history(
+            SceneKind::Slosh,
+            resolution,
+            settings,
+            Some(tilt.clone()),
+            480,
+        )?;
+        let t: Vec<f64> = slosh.iter().map(|d| d.t).collect();
+        let d: Vec<f32> = slosh
+            .iter()
+            .map(|d| d.surface_left - d.surface_right)
+            .collect();
+        let (kept, period) = slosh_figures(&t, &d);
+        let sloshing = SloshSettings {
+            enabled: true,
+            ..SloshSettings::default()
+        };
+        let steps = (volume_seconds * 60.0) as u64;
+        let long = history(
+            SceneKind::Slosh,
+            resolution,
+            settings,
+            Some(sloshing),
+            steps,
+        )?;
+        let volume_min = long.iter().map(|d| d.volume_ratio).fold(f32::MAX, f32::min);
+        rows.push(AblationRow {
+            label,
+            kept,
+            period_error: period / theory - 1.0,
+            volume_min,
+        });
+    }
+    Ok(rows)
+}
+
+/// The rows as CSV.
+pub fn csv(rows: &[AblationRow]) -> String {
+    let mut out = String::from("variant,slosh_kept,period_error,volume_min\n");
+    for r in rows {
+        out.push_str(&format!(
+            "\"{}\",{:.4},{:.4},{:.4}\n",
+            r.label, r.kept, r.period_error, r.volume_min
+        ));
+    }
+    out
+}
+
+/// A panel's title, its value (percent) and the true value (100%).
+type Panel = (&'static str, fn(&AblationRow) -> f32, f32);
+
+/// Amplitude kept and lowest volume per variant, as horizontal bars.
+pub struct AblationChart<'a>(pub &'a [AblationRow]);
+
+impl Chart for AblationChart<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let n = self.0.len();
+        let panels: [Panel; 2] = [
+            (
+                "slosh amplitude kept after 5 periods, % (res 50)",
+                |r| 100.0 * r.kept,
+                100.0,
+            ),
+            (
+                "lowest volume ratio over the long slosh run, %",
+                |r| 100.0 * r.volume_min,
+                100.0,
+            ),
+        ];
+        for (area, (title, value, truth)) in root.split_evenly((1, 2)).iter().zip(panels) {
+            let values: Vec<f32> = self.0.iter().map(value).collect();
+            let hi = values.iter().fold(truth, |a, &v| a.max(v)) * 1.1;
+            let lo = if truth == 100.0 && title.contains("volume") {
+                values.iter().fold(100.0f32, |a, &v| a.min(v)).min(95.0) - 1.0
+            } else {
+                0.0
+            };
+            let labels: Vec<&str> = self.0.iter().map(|r| r.label).collect();
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 17))
+                .margin(14)
+                .x_label_area_size(34)
+                .y_label_area_size(170)
+                .build_cartesian_2d(lo..hi, (0..n).into_segmented())
+                .map_err(|e| e.to_string())?;
+            chart
+                .configure_mesh()
+                .disable_y_mesh()
+                .y_labels(n)
+                .y_label_formatter(&|y| match y {
+                    SegmentValue::CenterOf(k) => labels.get(*k).copied().unwrap_or("").to_string(),
+                    _ => String::new(),
+                })
+                .draw()
+                .map_err(|e| e.to_string())?;
+            let colour = RGBColor(31, 119, 180);
+            chart
+                .draw_series(values.iter().enumerate().map(|(k, &v)| {
+                    let mut bar = Rectangle::new(
+                        [
+                            (lo, SegmentValue::Exact(k)),
+                            (v, SegmentValue::Exact(k + 1)),
+                        ],
+                        colour.mix(if k == 0 { 0.9 } else { 0.55 }).filled(),
+                    );
+                    bar.set_margin(4, 4, 0, 0);
+                    bar
+                }))
+                .map_err(|e| e.to_string())?;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    [
+                        (truth, SegmentValue::Exact(0)),
+                        (truth, SegmentValue::Exact(n)),
+                    ],
+                    BLACK.stroke_width(1),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn separation_is_what_damps_the_slosh_and_taking_it_away_costs_volume() {
+        let all = variants();
+        let pick = |name: &str| all.iter().find(|(l, _)| *l == name).cloned().unwrap();
+        let rows = measure(
+            &[pick("defaults"), pick("separation off")],
+            50,
+            20.0,
+            |_| {},
+        )
+        .unwrap();
+        let (defaults, off) = (&rows[0], &rows[1]);
+        // Without separation the wave keeps clearly more of its amplitude (24% against 48%
+        // when measured)...
+        assert!(
+            off.kept > defaults.kept + 0.1,
+            "kept {} with separation, {} without",
+            defaults.kept,
+            off.kept
+        );
+        // ...with the period still near linear theory...
+        assert!(defaults.period_error.abs() < 0.03 && off.period_error.abs() < 0.03);
+        // ...but the water compresses as the particles clump.
+        assert!(
+            defaults.volume_min > 0.98,
+            "defaults {}",
+            defaults.volume_min
+        );
+        assert!(
+            off.volume_min < defaults.volume_min - 0.01,
+            "volume {} without separation against {}",
+            off.volume_min,
+            defaults.volume_min
+        );
+        assert!(csv(&rows).lines().count() == 3);
+    }
+}
