@@ -9,8 +9,8 @@
 //!
 //! Both kernels perform the same operations in the same order as the portable loops and use no
 //! fused multiply-add, so results are bit-identical on any CPU and any number of threads. A
-//! microbenchmark at res 200 (36,000 fluid cells) put the index-list sweep at 3.5 ns a cell and
-//! the residual at 4.6 ns.
+//! microbenchmark at res 200 (36,000 fluid cells, one core) put the index-list sweep at 3.5 ns a
+//! cell and the residual at 4.6 ns; swept densely they take 0.8 and 0.6 ns.
 
 use super::{Level, PIECES};
 use crate::sim::parallel::{Executor, Job};
