@@ -8,11 +8,10 @@
 //! the lowest volume ratio, because a variant that keeps the wave by letting the water compress
 //! is no answer.
 
-use super::accuracy::{history, slosh_figures};
+use super::accuracy::{history, slosh_kick};
 use super::charts::Chart;
 use crate::fluid::{FluidSettings, SloshSettings};
 use crate::sim::SceneKind;
-use crate::sim::scene::resonant_period;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -105,29 +104,10 @@ pub fn measure(
     volume_seconds: f64,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<AblationRow>, String> {
-    let theory = resonant_period(1.0, 0.5, 9.81);
-    let tilt = SloshSettings {
-        enabled: true,
-        switch: true,
-        period: 1000.0,
-        tilt_degrees: 3.0,
-    };
     let mut rows = Vec::new();
     for (label, settings) in variants {
         progress(&format!("ablation: {label}"));
-        let slosh = history(
-            SceneKind::Slosh,
-            resolution,
-            settings,
-            Some(tilt.clone()),
-            480,
-        )?;
-        let t: Vec<f64> = slosh.iter().map(|d| d.t).collect();
-        let d: Vec<f32> = slosh
-            .iter()
-            .map(|d| d.surface_left - d.surface_right)
-            .collect();
-        let (kept, period) = slosh_figures(&t, &d);
+        let (kept, period_error) = slosh_kick(resolution, settings)?;
         let sloshing = SloshSettings {
             enabled: true,
             ..SloshSettings::default()
@@ -144,7 +124,7 @@ pub fn measure(
         rows.push(AblationRow {
             label,
             kept,
-            period_error: period / theory - 1.0,
+            period_error,
             volume_min,
         });
     }

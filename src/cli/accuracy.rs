@@ -96,12 +96,31 @@ fn rms_difference(a: &[f32], b: &[f32]) -> f32 {
     (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f32>() / n as f32).sqrt()
 }
 
+/// The slosh measure at `resolution`: the tank tilted 3° at once (switch mode, period 1000 s),
+/// then left to slosh for 8 s; returns the amplitude kept ([`slosh_figures`]) and the period's
+/// error against linear theory, as fractions.
+pub(super) fn slosh_kick(resolution: u32, settings: &FluidSettings) -> Result<(f32, f32), String> {
+    let tilt = SloshSettings {
+        enabled: true,
+        switch: true,
+        period: 1000.0,
+        tilt_degrees: 3.0,
+    };
+    let slosh = history(SceneKind::Slosh, resolution, settings, Some(tilt), 480)?;
+    let t: Vec<f64> = slosh.iter().map(|d| d.t).collect();
+    let d: Vec<f32> = slosh
+        .iter()
+        .map(|d| d.surface_left - d.surface_right)
+        .collect();
+    let (kept, period) = slosh_figures(&t, &d);
+    Ok((kept, period / resonant_period(1.0, 0.5, 9.81) - 1.0))
+}
+
 /// Measures every resolution with both surface treatments.
 pub fn measure(
     resolutions: &[u32],
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<AccuracyRow>, String> {
-    let theory = resonant_period(1.0, 0.5, 9.81);
     let mut rows = Vec::new();
     for sub_cell in [false, true] {
         let settings = FluidSettings {
@@ -111,19 +130,7 @@ pub fn measure(
         let mut coarser_front: Option<Vec<f32>> = None;
         for &res in resolutions {
             progress(&format!("accuracy res {res}, sub-cell {sub_cell}"));
-            let tilt = SloshSettings {
-                enabled: true,
-                switch: true,
-                period: 1000.0,
-                tilt_degrees: 3.0,
-            };
-            let slosh = history(SceneKind::Slosh, res, &settings, Some(tilt), 480)?;
-            let t: Vec<f64> = slosh.iter().map(|d| d.t).collect();
-            let d: Vec<f32> = slosh
-                .iter()
-                .map(|d| d.surface_left - d.surface_right)
-                .collect();
-            let (kept, period) = slosh_figures(&t, &d);
+            let (kept, period_error) = slosh_kick(res, &settings)?;
             let dam: Vec<f32> = history(SceneKind::DamBreak, res, &settings, None, 60)?
                 .iter()
                 .map(|d| d.front_x)
@@ -135,7 +142,7 @@ pub fn measure(
                 resolution: res,
                 sub_cell,
                 slosh_kept: kept,
-                period_error: period / theory - 1.0,
+                period_error,
                 front_change,
                 still_rms: still.last().map_or(0.0, |d| d.rms_speed),
             });

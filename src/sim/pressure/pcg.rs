@@ -431,32 +431,13 @@ mod tests {
     /// Still water over most of a 420×380 grid (more fluid cells than [`PARALLEL_FLUID`]), with
     /// a pseudo-random divergence.
     fn big_pool() -> (PressureSystem, Vec<CellType>, Vec<u32>) {
-        let (nx, ny, depth) = (420, 380, 330);
-        let mut types = vec![CellType::Air; nx * ny];
-        let mut system = PressureSystem {
-            nx,
-            diag: vec![0.0; nx * ny],
-            rhs: vec![0.0; nx * ny],
-            ..Default::default()
-        };
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = i + j * nx;
-                if i == 0 || j == 0 || i == nx - 1 || j == ny - 1 {
-                    types[c] = CellType::Solid;
-                } else if j <= depth {
-                    types[c] = CellType::Fluid;
-                }
-            }
-        }
-        let mut cells = Vec::new();
-        for c in 0..nx * ny {
-            if types[c] == CellType::Fluid {
-                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
-                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
-                system.rhs[c] = ((c * 7919) % 101) as f32 / 101.0 - 0.5;
-                cells.push(c as u32);
-            }
+        let (mut system, types) = super::super::multigrid::tests_support::pool(420, 380, 330);
+        let cells: Vec<u32> = (0..types.len() as u32)
+            .filter(|&c| types[c as usize] == CellType::Fluid)
+            .collect();
+        for &c in &cells {
+            let c = c as usize;
+            system.rhs[c] = ((c * 7919) % 101) as f32 / 101.0 - 0.5;
         }
         (system, types, cells)
     }
@@ -465,7 +446,12 @@ mod tests {
     fn a_large_solve_is_the_same_on_one_thread_and_on_many() {
         let (system, types, cells) = big_pool();
         assert!(cells.len() >= PARALLEL_FLUID, "{} cells", cells.len());
-        let solve = |threads: bool| {
+        fn solve(
+            system: &PressureSystem,
+            types: &[CellType],
+            cells: &[u32],
+            exec: &impl Executor,
+        ) -> (Vec<f32>, PcgOutcome) {
             let mut p = vec![0.0; types.len()];
             let settings = PcgSettings {
                 tolerance: 1e-3,
@@ -473,35 +459,18 @@ mod tests {
                 preconditioner: Preconditioner::Multigrid,
             };
             let shape = GridShape {
-                cell_type: &types,
+                cell_type: types,
                 ny: 380,
             };
             let mut buffers = PcgBuffers::default();
-            let out = if threads {
-                let exec = crate::sim::parallel::ScopedThreads;
-                solve_pcg(
-                    &system,
-                    &mut buffers,
-                    &mut p,
-                    &cells,
-                    shape,
-                    settings,
-                    &exec,
-                )
-            } else {
-                solve_pcg(
-                    &system,
-                    &mut buffers,
-                    &mut p,
-                    &cells,
-                    shape,
-                    settings,
-                    &Serial,
-                )
-            };
+            let out = solve_pcg(system, &mut buffers, &mut p, cells, shape, settings, exec);
             (p, out)
-        };
-        let (serial, threaded) = (solve(false), solve(true));
+        }
+        let threads = crate::sim::parallel::ScopedThreads;
+        let (serial, threaded) = (
+            solve(&system, &types, &cells, &Serial),
+            solve(&system, &types, &cells, &threads),
+        );
         assert!(serial.1.residual <= 1e-3, "residual {}", serial.1.residual);
         assert_eq!(serial.1, threaded.1);
         assert!(

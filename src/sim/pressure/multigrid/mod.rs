@@ -284,11 +284,15 @@ impl Multigrid {
 }
 
 #[cfg(test)]
-mod tests_support {
+pub(in crate::sim::pressure) mod tests_support {
     use super::*;
 
     /// A `w × h` block of fluid with air above, in a grid with a solid ring.
-    pub(super) fn pool(nx: usize, ny: usize, depth: usize) -> (PressureSystem, Vec<CellType>) {
+    pub(in crate::sim::pressure) fn pool(
+        nx: usize,
+        ny: usize,
+        depth: usize,
+    ) -> (PressureSystem, Vec<CellType>) {
         let mut types = vec![CellType::Air; nx * ny];
         for j in 0..ny {
             for i in 0..nx {
