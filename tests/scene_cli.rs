@@ -92,6 +92,12 @@ fn broken_scene_files_are_refused_with_file_line_column_and_what_was_expected() 
             good.replace("gravity:", "gravty:"),
             &["typo.ron:", "gravty"],
         ),
+        // A transfer that does not exist: the line, and the two that do.
+        (
+            "transfer.ron",
+            good.replace("gravity: 9.81,", "gravity: 9.81,\n    transfer: Pic,"),
+            &["transfer.ron:", "`Pic`", "`Flip` or `Apic`"],
+        ),
         // Two keys that disagree: named by key.
         (
             "corners.ron",

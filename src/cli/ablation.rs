@@ -2,8 +2,9 @@
 //! setting changed at a time (issue #11's ablation).
 //!
 //! Water in a 1 m tank barely damps, so whatever makes the first sloshing mode die in a few
-//! periods is numerical. Each row runs the `slosh` scene at res 50 (its default, with its
-//! sub-cell free surface) tilted 3° at once, and reports the amplitude kept after about five
+//! periods is numerical. Each row runs the `slosh` scene at res 50 with its sub-cell free
+//! surface and PIC/FLIP (the scene's default until the accuracy chart moved it to res 100 and
+//! APIC; res 50 is where the damping shows plainly), tilted 3° at once, and reports the amplitude kept after about five
 //! periods and the period against linear theory; a long run of the scene's own sloshing gives
 //! the lowest volume ratio, because a variant that keeps the wave by letting the water compress
 //! is no answer.

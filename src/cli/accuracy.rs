@@ -1,5 +1,6 @@
 //! Accuracy against resolution: what each grid size costs the water, with the free surface at
-//! its cell's air centre and inside its cell (ghost fluid), for choosing a scene's resolution.
+//! its cell's air centre and inside its cell (ghost fluid), and the latter with APIC (Jiang et
+//! al. 2015) instead of the PIC/FLIP blend, for choosing a scene's resolution and options.
 //!
 //! Four measures, each from a headless run of a built-in scene through the sandbox's systems:
 //! - **slosh kept**: the `slosh` tank tilted 3° at once (switch mode, period 1000 s), then left
@@ -20,13 +21,59 @@ use bevy::app::FixedMain;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-/// One resolution and surface treatment, measured.
+/// A free-surface treatment and transfer: one line on the chart.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Treatment {
+    /// Surface at the air cell's centre, PIC/FLIP 0.9 (the global defaults).
+    Cell,
+    /// Surface inside its cell (ghost fluid), PIC/FLIP 0.9.
+    SubCell,
+    /// Surface inside its cell, APIC (the `slosh` scene's choice).
+    SubCellApic,
+}
+
+impl Treatment {
+    /// Every treatment, in chart order.
+    pub const ALL: [Treatment; 3] = [Treatment::Cell, Treatment::SubCell, Treatment::SubCellApic];
+
+    /// The defaults with this treatment.
+    pub fn settings(self) -> FluidSettings {
+        FluidSettings {
+            sub_cell_surface: self != Treatment::Cell,
+            apic: self == Treatment::SubCellApic,
+            ..FluidSettings::default()
+        }
+    }
+
+    /// `(surface, transfer)` as the CSV writes them.
+    fn csv_names(self) -> (&'static str, &'static str) {
+        match self {
+            Treatment::Cell => ("cell", "flip"),
+            Treatment::SubCell => ("sub-cell", "flip"),
+            Treatment::SubCellApic => ("sub-cell", "apic"),
+        }
+    }
+
+    /// The legend's words and the line's colour.
+    fn legend(self) -> (&'static str, RGBColor) {
+        match self {
+            Treatment::Cell => ("surface at the air cell's centre", RGBColor(214, 39, 40)),
+            Treatment::SubCell => (
+                "surface inside its cell (ghost fluid)",
+                RGBColor(31, 119, 180),
+            ),
+            Treatment::SubCellApic => ("ghost fluid and APIC", RGBColor(44, 160, 44)),
+        }
+    }
+}
+
+/// One resolution and treatment, measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AccuracyRow {
     /// Cells across the tank height.
     pub resolution: u32,
-    /// Free surface inside its cell (ghost fluid).
-    pub sub_cell: bool,
+    /// Surface and transfer.
+    pub treatment: Treatment,
     /// Slosh amplitude kept after about five periods, fraction.
     pub slosh_kept: f32,
     /// Period error against linear theory, fraction.
@@ -116,20 +163,17 @@ pub(super) fn slosh_kick(resolution: u32, settings: &FluidSettings) -> Result<(f
     Ok((kept, period / resonant_period(1.0, 0.5, 9.81) - 1.0))
 }
 
-/// Measures every resolution with both surface treatments.
+/// Measures every resolution with every treatment.
 pub fn measure(
     resolutions: &[u32],
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<AccuracyRow>, String> {
     let mut rows = Vec::new();
-    for sub_cell in [false, true] {
-        let settings = FluidSettings {
-            sub_cell_surface: sub_cell,
-            ..FluidSettings::default()
-        };
+    for treatment in Treatment::ALL {
+        let settings = treatment.settings();
         let mut coarser_front: Option<Vec<f32>> = None;
         for &res in resolutions {
-            progress(&format!("accuracy res {res}, sub-cell {sub_cell}"));
+            progress(&format!("accuracy res {res}, {treatment:?}"));
             let (kept, period_error) = slosh_kick(res, &settings)?;
             let dam: Vec<f32> = history(SceneKind::DamBreak, res, &settings, None, 60)?
                 .iter()
@@ -140,7 +184,7 @@ pub fn measure(
             let still = history(SceneKind::Still, res, &settings, None, 600)?;
             rows.push(AccuracyRow {
                 resolution: res,
-                sub_cell,
+                treatment,
                 slosh_kept: kept,
                 period_error,
                 front_change,
@@ -153,13 +197,14 @@ pub fn measure(
 
 /// The rows as CSV.
 pub fn csv(rows: &[AccuracyRow]) -> String {
-    let mut out =
-        String::from("resolution,surface,slosh_kept,period_error,front_change_m,still_rms\n");
+    let mut out = String::from(
+        "resolution,surface,transfer,slosh_kept,period_error,front_change_m,still_rms\n",
+    );
     for r in rows {
+        let (surface, transfer) = r.treatment.csv_names();
         out.push_str(&format!(
-            "{},{},{:.4},{:.4},{},{:.4e}\n",
+            "{},{surface},{transfer},{:.4},{:.4},{},{:.4e}\n",
             r.resolution,
-            if r.sub_cell { "sub-cell" } else { "cell" },
             r.slosh_kept,
             r.period_error,
             r.front_change.map_or("".into(), |f| format!("{f:.4}")),
@@ -169,7 +214,7 @@ pub fn csv(rows: &[AccuracyRow]) -> String {
     out
 }
 
-/// The four measures against resolution, one panel each, one line per surface treatment.
+/// The four measures against resolution, one panel each, one line per treatment.
 pub struct AccuracyChart<'a>(pub &'a [AccuracyRow]);
 
 type Panel = (&'static str, fn(&AccuracyRow) -> Option<f32>, bool);
@@ -210,18 +255,19 @@ impl Chart for AccuracyChart<'_> {
             *res.last().unwrap_or(&200) as f32 * 1.25,
         );
         for (area, (title, value, log)) in root.split_evenly((2, 2)).iter().zip(panels) {
-            let series = |sub: bool| -> Vec<(f32, f32)> {
+            let series = |t: Treatment| -> Vec<(f32, f32)> {
                 self.0
                     .iter()
-                    .filter(|r| r.sub_cell == sub)
+                    .filter(|r| r.treatment == t)
                     .filter_map(|r| value(r).map(|v| (r.resolution as f32, v)))
                     .filter(|p| p.1.is_finite() && (!log || p.1 > 0.0))
                     .collect()
             };
-            let all: Vec<f32> = [series(false), series(true)]
-                .concat()
+            let lines: Vec<(Treatment, Vec<(f32, f32)>)> =
+                Treatment::ALL.iter().map(|&t| (t, series(t))).collect();
+            let all: Vec<f32> = lines
                 .iter()
-                .map(|p| p.1)
+                .flat_map(|(_, pts)| pts.iter().map(|p| p.1))
                 .collect();
             let (ymin, ymax) = all
                 .iter()
@@ -243,7 +289,6 @@ impl Chart for AccuracyChart<'_> {
                     String::new()
                 }
             };
-            let lines = [series(false), series(true)];
             if log {
                 let mut chart = builder
                     .build_cartesian_2d(
@@ -297,28 +342,18 @@ impl Chart for AccuracyChart<'_> {
     }
 }
 
-/// The two surface treatments as lines with points, labelled for the legend.
+/// The treatments as lines with points, labelled for the legend.
 fn draw_lines<DB, X, Y>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
-    lines: &[Vec<(f32, f32)>; 2],
+    lines: &[(Treatment, Vec<(f32, f32)>)],
 ) -> Result<(), String>
 where
     DB: DrawingBackend,
     X: Ranged<ValueType = f32>,
     Y: Ranged<ValueType = f32>,
 {
-    for (pts, colour, name) in [
-        (
-            &lines[0],
-            RGBColor(214, 39, 40),
-            "surface at the air cell's centre",
-        ),
-        (
-            &lines[1],
-            RGBColor(31, 119, 180),
-            "surface inside its cell (ghost fluid)",
-        ),
-    ] {
+    for (treatment, pts) in lines {
+        let (name, colour) = treatment.legend();
         chart
             .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
             .map_err(|e| e.to_string())?
@@ -334,6 +369,24 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::Transfer;
+
+    #[test]
+    fn the_slosh_scene_at_its_own_settings_keeps_four_fifths_of_its_wave() {
+        // Issue #11's goal at the scene's default (and at res 100): at least 80% of the first
+        // period's swing left after five periods, the period within 2% of linear theory.
+        let spec = crate::scene_file::builtin_spec(SceneKind::Slosh).expect("slosh loads");
+        assert_eq!(spec.resolution, 100);
+        let settings = FluidSettings {
+            sub_cell_surface: spec.sub_cell_surface,
+            apic: spec.transfer == Transfer::Apic,
+            ..FluidSettings::default()
+        };
+        assert_eq!(settings, Treatment::SubCellApic.settings());
+        let (kept, period_error) = slosh_kick(spec.resolution, &settings).expect("runs");
+        assert!(kept >= 0.8, "kept {:.0}%", 100.0 * kept);
+        assert!(period_error.abs() <= 0.02, "period error {period_error}");
+    }
 
     #[test]
     fn a_damped_cosine_reads_its_decay_and_period() {

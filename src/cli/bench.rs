@@ -91,6 +91,8 @@ fn run_scene_with(
         1.0 / 60.0,
     )
     .expect("the built-in scenes load (tested)");
+    // The point's transfer, not the scene file's.
+    app.world_mut().resource_mut::<FluidSettings>().apic = settings.apic;
     if let Some(sub_cell) = surface {
         app.world_mut()
             .resource_mut::<FluidSettings>()
@@ -565,7 +567,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
     )?;
     bar.inc(1);
 
-    // Which stage takes the waves' energy (res 50, the slosh scene's default).
+    // Which stage takes the waves' energy (res 50, where the damping shows plainly).
     let variants = super::ablation::variants();
     let variants = if args.quick {
         &variants[..2]

@@ -62,9 +62,9 @@ pub struct RunArgs {
     /// off).
     #[arg(long)]
     pub separation: Option<u32>,
-    /// Grid-to-particle transfer.
-    #[arg(long, value_enum, default_value_t = TransferArg::Flip)]
-    pub transfer: TransferArg,
+    /// Grid-to-particle transfer (default: the scene file's `transfer`, else flip).
+    #[arg(long, value_enum)]
+    pub transfer: Option<TransferArg>,
     /// Where the pressure solve puts the free surface: inside its cell (ghost fluid) or at the
     /// air cell's centre (default: the scene file's `surface`).
     #[arg(long, value_enum)]
@@ -283,7 +283,7 @@ impl RunArgs {
         let defaults = FluidSettings::default();
         let fluid = FluidSettings {
             flip_ratio: self.flip_ratio,
-            apic: self.transfer == TransferArg::Apic,
+            apic: self.transfer == Some(TransferArg::Apic),
             use_sor: self.solver == SolverArg::Sor,
             mic0: self.preconditioner == PreconditionerArg::Mic0,
             sor_iterations: self.iterations,
@@ -469,6 +469,9 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
         app.world_mut()
             .resource_mut::<FluidSettings>()
             .sub_cell_surface = surface == SurfaceArg::SubCell;
+    }
+    if let Some(transfer) = args.transfer {
+        app.world_mut().resource_mut::<FluidSettings>().apic = transfer == TransferArg::Apic;
     }
     let mut csv = match &args.csv {
         Some(path) => {

@@ -7,7 +7,7 @@ use super::{
 };
 use crate::scene_file::save::{SaveError, write_file};
 use crate::sim::scene_spec::{BodySpec, PaintedCells, ParticleSnapshot};
-use crate::sim::{SceneSpec, Slosh, SloshMode};
+use crate::sim::{SceneSpec, Slosh, SloshMode, Transfer};
 use bevy::prelude::*;
 use std::path::PathBuf;
 
@@ -62,6 +62,11 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
     let slosh = world.resource::<SloshSettings>().clone();
     let fluid = world.resource::<super::FluidSettings>();
     let (gravity, sub_cell_surface) = (fluid.gravity, fluid.sub_cell_surface);
+    let transfer = if fluid.apic {
+        Transfer::Apic
+    } else {
+        Transfer::Flip
+    };
     let mut spec = SceneSpec {
         resolution: loaded.resolution,
         walls: Vec::new(),
@@ -72,6 +77,7 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
         bodies,
         gravity,
         sub_cell_surface,
+        transfer,
         slosh: slosh.enabled.then_some(Slosh {
             mode: if slosh.switch {
                 SloshMode::Switch

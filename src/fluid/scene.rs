@@ -10,7 +10,7 @@ use super::{
 };
 use crate::scene_file::{SceneAsset, SceneDir, SceneLoadError, asset_path};
 use crate::sim::{
-    FluidState, SceneSpec, SloshMode,
+    FluidState, SceneSpec, SloshMode, Transfer,
     scene::{MAX_RESOLUTION, MIN_RESOLUTION},
     scene_spec::GridLayout,
 };
@@ -157,6 +157,7 @@ fn receive_scene_file(
     let spec = asset.0.clone();
     fluid.gravity = spec.gravity;
     fluid.sub_cell_surface = spec.sub_cell_surface;
+    fluid.apic = spec.transfer == Transfer::Apic;
     match spec.slosh {
         Some(s) => {
             *slosh = SloshSettings {

@@ -11,7 +11,7 @@ use crate::sim::scene::{MAX_RESOLUTION, MIN_RESOLUTION};
 use crate::sim::scene_spec::{
     BodySpec, Packing, PaintedCells, ParticleSnapshot, TankLayout, WaterBox,
 };
-use crate::sim::{BodyKind, SceneSpec, Slosh, SloshMode};
+use crate::sim::{BodyKind, SceneSpec, Slosh, SloshMode, Transfer as SimTransfer};
 use glam::{Mat2, Vec2};
 use serde::{Deserialize, Deserializer, Serialize, de::Error as _};
 use std::fmt;
@@ -110,6 +110,9 @@ pub struct SceneFile {
     /// Where the pressure solve puts the free surface: `Cell` (default) or `SubCell`.
     #[serde(default)]
     pub surface: Surface,
+    /// Grid-to-particle transfer: `Flip` (the PIC/FLIP blend, default) or `Apic`.
+    #[serde(default)]
+    pub transfer: Transfer,
     /// Every particle of a saved session (default `None`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub snapshot: Option<Snapshot>,
@@ -133,6 +136,16 @@ pub enum Surface {
     Cell,
     /// Inside its cell, where the density falls to half (ghost fluid).
     SubCell,
+}
+
+/// Grid-to-particle transfer, see [`SimTransfer`].
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum Transfer {
+    /// The PIC/FLIP blend.
+    #[default]
+    Flip,
+    /// Affine PIC (Jiang et al. 2015).
+    Apic,
 }
 
 /// See [`Packing`].
@@ -375,6 +388,10 @@ impl From<SceneFile> for SceneSpec {
                 tilt_degrees: s.tilt,
             }),
             sub_cell_surface: f.surface == Surface::SubCell,
+            transfer: match f.transfer {
+                Transfer::Flip => SimTransfer::Flip,
+                Transfer::Apic => SimTransfer::Apic,
+            },
             snapshot: f.snapshot.map(|s| ParticleSnapshot {
                 resolution: s.resolution,
                 time: s.time,
@@ -449,6 +466,10 @@ impl From<&SceneSpec> for SceneFile {
                 Surface::SubCell
             } else {
                 Surface::Cell
+            },
+            transfer: match s.transfer {
+                SimTransfer::Flip => Transfer::Flip,
+                SimTransfer::Apic => Transfer::Apic,
             },
             snapshot: s.snapshot.as_ref().map(|p| Snapshot {
                 resolution: p.resolution,

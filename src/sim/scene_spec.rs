@@ -14,7 +14,7 @@
 //! the domain's outer corner.
 
 use super::scene::{MAX_RESOLUTION, MIN_RESOLUTION, RADIUS_PER_CELL, Scene, Slosh, hex_block};
-use super::{BodyKind, FluidParams, Obstacle, Walls};
+use super::{BodyKind, FluidParams, Obstacle, Transfer, Walls};
 use glam::{Mat2, Vec2};
 use std::fmt;
 
@@ -123,6 +123,8 @@ pub struct SceneSpec {
     pub slosh: Option<Slosh>,
     /// Free surface inside its cell (ghost fluid) rather than at the air cell's centre.
     pub sub_cell_surface: bool,
+    /// Grid-to-particle transfer the scene is meant to run with.
+    pub transfer: Transfer,
     /// Saved particles; when present they replace the water boxes.
     pub snapshot: Option<ParticleSnapshot>,
 }
@@ -190,6 +192,7 @@ impl SceneSpec {
             gravity: super::params::STANDARD_GRAVITY,
             slosh: None,
             sub_cell_surface: false,
+            transfer: Transfer::Flip,
             snapshot: None,
         }
     }
@@ -277,6 +280,7 @@ impl SceneSpec {
             params: FluidParams {
                 gravity: Vec2::new(0.0, -self.gravity),
                 sub_cell_surface: self.sub_cell_surface,
+                transfer: self.transfer,
                 ..FluidParams::default()
             },
             dt: 1.0 / 60.0,

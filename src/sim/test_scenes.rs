@@ -5,7 +5,7 @@
 //! cannot drift apart.
 
 use super::scene_spec::{BodySpec, Packing, SceneSpec, TankLayout, WaterBox};
-use super::{BodyKind, SceneKind, Simulation, Slosh};
+use super::{BodyKind, SceneKind, Simulation, Slosh, Transfer};
 use glam::Vec2;
 
 /// The spec `assets/scenes/<kind>.ron` holds.
@@ -36,7 +36,8 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
         SceneKind::Slosh => SceneSpec {
             slosh: Some(Slosh::default()),
             sub_cell_surface: true,
-            ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 50, Vec2::new(1.0, 0.5))
+            transfer: Transfer::Apic,
+            ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 100, Vec2::new(1.0, 0.5))
         },
         SceneKind::Float => SceneSpec {
             bodies: vec![BodySpec {
