@@ -134,10 +134,14 @@ fn an_existing_csv_is_never_overwritten_without_force() {
     let text = std::fs::read_to_string(&path).unwrap();
     assert_eq!(text.lines().count(), 4, "{text}");
     assert!(text.starts_with("step,t,particles"));
+    // Only this run's partial file: other tests write theirs into the same folder meanwhile.
     let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap())
         .unwrap()
         .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.contains("keep.csv") && name.ends_with(".partial")
+        })
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }

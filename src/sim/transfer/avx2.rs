@@ -18,6 +18,9 @@ use super::super::MacGrid;
 use super::Stencils;
 use glam::Vec2;
 
+mod apic;
+pub(super) use apic::gather_apic;
+
 /// Whether the AVX2 kernels can run here.
 fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -68,6 +71,27 @@ fn bilinear8(
     nx: i32,
     ny: i32,
 ) -> (std::arch::x86_64::__m256i, [std::arch::x86_64::__m256; 4]) {
+    let (c, w, _) = bilinear8_parts(fx, fy, nx, ny);
+    (c, w)
+}
+
+/// [`bilinear8`] plus the fractions it weighs by, `[tx, ty, 1 − tx, 1 − ty]` (for the weights'
+/// gradients).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn bilinear8_parts(
+    fx: std::arch::x86_64::__m256,
+    fy: std::arch::x86_64::__m256,
+    nx: i32,
+    ny: i32,
+) -> (
+    std::arch::x86_64::__m256i,
+    [std::arch::x86_64::__m256; 4],
+    [std::arch::x86_64::__m256; 4],
+) {
     use std::arch::x86_64::*;
     let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
     // `(f as i32).clamp(0, n − 2)`; truncation equals the saturating cast for every coordinate
@@ -95,7 +119,7 @@ fn bilinear8(
         _mm256_mul_ps(tx, ty),
     ];
     let c = _mm256_add_epi32(ix, _mm256_mullo_epi32(iy, _mm256_set1_epi32(nx)));
-    (c, w)
+    (c, w, [tx, ty, sx, sy])
 }
 
 /// Loads the coordinates of eight particles, scaled to grid units.

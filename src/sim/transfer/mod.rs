@@ -154,14 +154,44 @@ fn bilinear(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4]) {
     // Truncation is `floor` for the non-negative coordinates inside the grid (and clamping in
     // integers makes the rest the same); unlike `f32::floor` it needs no libm call on baseline
     // x86-64, and unlike `f32::max`/`min` it carries no NaN handling into the hot loops.
-    let ix = (fx as i32).clamp(0, grid.nx as i32 - 2);
-    let iy = (fy as i32).clamp(0, grid.ny as i32 - 2);
+    let (ix, iy) = lower_left(grid, fx, fy);
     let tx = (fx - ix as f32).clamp(0.0, 1.0);
     let ty = (fy - iy as f32).clamp(0.0, 1.0);
     let (sx, sy) = (1.0 - tx, 1.0 - ty);
     (
         ix as usize + iy as usize * grid.nx,
         [sx * sy, tx * sy, sx * ty, tx * ty],
+    )
+}
+
+/// [`bilinear`] plus each weight's gradient with respect to the position, m⁻¹ (for APIC; the
+/// same values as [`MacGrid::stencil_with_gradient`]).
+#[inline(always)]
+fn bilinear_with_gradient(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4], [Vec2; 4]) {
+    let (ix, iy) = lower_left(grid, fx, fy);
+    let tx = (fx - ix as f32).clamp(0.0, 1.0);
+    let ty = (fy - iy as f32).clamp(0.0, 1.0);
+    let (sx, sy) = (1.0 - tx, 1.0 - ty);
+    let g = grid.inv_cell_size;
+    (
+        ix as usize + iy as usize * grid.nx,
+        [sx * sy, tx * sy, sx * ty, tx * ty],
+        [
+            Vec2::new(-sy, -sx) * g,
+            Vec2::new(sy, -tx) * g,
+            Vec2::new(-ty, sx) * g,
+            Vec2::new(ty, tx) * g,
+        ],
+    )
+}
+
+/// The lower-left node `(i, j)` of the bilinear stencil of `f` (grid coordinates, shifted to
+/// the lattice), as [`bilinear`] picks it.
+#[inline(always)]
+fn lower_left(grid: &MacGrid, fx: f32, fy: f32) -> (i32, i32) {
+    (
+        (fx as i32).clamp(0, grid.nx as i32 - 2),
+        (fy as i32).clamp(0, grid.ny as i32 - 2),
     )
 }
 
@@ -191,9 +221,9 @@ fn stencils(grid: &MacGrid, p: Vec2) -> Stencils {
 }
 
 /// One chunk's splat into its band accumulator: velocities on the faces and, in the same pass,
-/// particle counts on the cell centres (the density), so the particles are read once. Without
-/// APIC the stencils come eight at a time from the AVX2 kernel where the CPU has one; the
-/// additions are the same, in the same order, either way.
+/// particle counts on the cell centres (the density), so the particles are read once. The
+/// stencils come eight at a time from the AVX2 kernel where the CPU has one; the additions are
+/// the same, in the same order, either way.
 fn splat_velocities<const APIC: bool>(
     grid: &MacGrid,
     acc: &mut ChunkSplat,
@@ -226,13 +256,18 @@ fn splat_velocities<const APIC: bool>(
         );
         let (mut du, mut dv) = ([vel.x; 4], [vel.y; 4]);
         if APIC {
+            // The stencils' lower-left nodes as `(i, j)`, found again from the position rather
+            // than by dividing the indices by `nx` (eight integer divisions a particle).
             let a = affine[k];
-            for (n, &o) in corners.iter().enumerate() {
-                let c = cu + o;
-                let node = Vec2::new((c % nx) as f32, (c / nx) as f32 + 0.5) * h;
+            let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+            let (iu, ju) = lower_left(grid, gx, gy - 0.5);
+            let (iv, jv) = lower_left(grid, gx - 0.5, gy);
+            debug_assert_eq!(cu, iu as usize + ju as usize * nx);
+            debug_assert_eq!(cv, iv as usize + jv as usize * nx);
+            for (n, (di, dj)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+                let node = Vec2::new((iu + di) as f32, (ju + dj) as f32 + 0.5) * h;
                 du[n] += a.x_axis.dot(node - p);
-                let c = cv + o;
-                let node = Vec2::new((c % nx) as f32 + 0.5, (c / nx) as f32) * h;
+                let node = Vec2::new((iv + di) as f32 + 0.5, (jv + dj) as f32) * h;
                 dv[n] += a.y_axis.dot(node - p);
             }
         }
@@ -242,11 +277,7 @@ fn splat_velocities<const APIC: bool>(
             d[o] += wd[n];
         }
     };
-    let done = if APIC {
-        0
-    } else {
-        avx2::for_each_stencil(grid, positions, &mut add)
-    };
+    let done = avx2::for_each_stencil(grid, positions, &mut add);
     for (k, &p) in positions.iter().enumerate().skip(done) {
         add(k, &stencils(grid, p));
     }

@@ -1,55 +1,10 @@
-//! Grid to particles: the PIC/FLIP blend from packed face records (with an AVX2 kernel where
-//! the CPU has one, [`super::avx2`]), and the APIC gather.
+//! Grid to particles: the PIC/FLIP blend and the APIC gather, both from packed face records
+//! and both with an AVX2 kernel where the CPU has one ([`super::avx2`]).
 
 use super::super::parallel::{Executor, Job, chunk_bounds, split_at_bounds};
 use super::super::{CellType, MacGrid, Transfer};
-use super::{SplatBuffers, avx2, bilinear};
+use super::{SplatBuffers, avx2, bilinear, bilinear_with_gradient};
 use glam::{Mat2, Vec2};
-
-const U_OFFSET: Vec2 = Vec2::new(0.0, 0.5);
-const V_OFFSET: Vec2 = Vec2::new(0.5, 0.0);
-
-/// Interpolates one velocity component at `p` over the faces that carry information, returning
-/// `(value, change since projection, gradient)`, or `None` if no face around `p` does. The
-/// gradient is only computed when `GRADIENT` is set (APIC).
-#[inline]
-fn gather<const GRADIENT: bool>(
-    grid: &MacGrid,
-    p: Vec2,
-    offset: Vec2,
-    neighbour: usize,
-    field: &[f32],
-    prev: &[f32],
-) -> Option<(f32, f32, Vec2)> {
-    let (idx, w, grad) = grid.stencil_with_gradient(p, offset);
-    let (mut ws, mut value, mut delta) = (0.0f32, 0.0f32, 0.0f32);
-    let (mut gw, mut gv) = (Vec2::ZERO, Vec2::ZERO);
-    for k in 0..4 {
-        let c = idx[k];
-        let known =
-            grid.cell_type[c] != CellType::Air || grid.cell_type[c - neighbour] != CellType::Air;
-        if known {
-            ws += w[k];
-            value += w[k] * field[c];
-            delta += w[k] * (field[c] - prev[c]);
-            if GRADIENT {
-                gw += grad[k];
-                gv += grad[k] * field[c];
-            }
-        }
-    }
-    if ws <= 0.0 {
-        return None;
-    }
-    let value = value / ws;
-    // Gradient of the renormalised interpolant Σwᵢuᵢ / Σwᵢ.
-    let gradient = if GRADIENT {
-        (gv - gw * value) / ws
-    } else {
-        Vec2::ZERO
-    };
-    Some((value, delta / ws, gradient))
-}
 
 /// Moves the projected grid velocities back to the particles.
 ///
@@ -73,9 +28,9 @@ pub fn grid_to_particles(
     let n = positions.len();
     let apic = transfer == Transfer::Apic && affine.len() == n;
     let bounds = chunk_bounds(n);
+    pack_faces(grid, buffers);
+    let faces = (&buffers.u_faces[..], &buffers.v_faces[..]);
     if !apic {
-        pack_faces(grid, buffers);
-        let faces = (&buffers.u_faces[..], &buffers.v_faces[..]);
         let jobs: Vec<Job> = split_at_bounds(velocities, &bounds)
             .into_iter()
             .enumerate()
@@ -93,7 +48,7 @@ pub fn grid_to_particles(
         .enumerate()
         .map(|(k, (vel, aff))| {
             let pos = &positions[bounds[k]..bounds[k + 1]];
-            Box::new(move || gather_apic(grid, pos, vel, aff)) as Job
+            Box::new(move || gather_apic(grid, faces, pos, vel, aff)) as Job
         })
         .collect();
     exec.run(jobs);
@@ -176,18 +131,73 @@ pub(super) fn gather_flip_portable(
     }
 }
 
-/// The APIC gather of one chunk: the PIC velocity and the interpolant's gradient.
-fn gather_apic(grid: &MacGrid, positions: &[Vec2], velocities: &mut [Vec2], affine: &mut [Mat2]) {
+/// `(value, gradient)` of the renormalised interpolant `Σ w·known·x / Σ w·known` over a face
+/// record stencil with weight gradients `grad`, if any face is known (APIC's gather). A face
+/// that is not known adds exact zeros, so this is the sum over the known faces alone.
+#[inline(always)]
+fn gather_faces_apic(
+    faces: &[[f32; 3]],
+    c: usize,
+    nx: usize,
+    w: [f32; 4],
+    grad: [Vec2; 4],
+) -> Option<(f32, Vec2)> {
+    let f = [faces[c], faces[c + 1], faces[c + nx], faces[c + nx + 1]];
+    let (mut ws, mut value) = (0.0f32, 0.0f32);
+    let (mut gw, mut gv) = (Vec2::ZERO, Vec2::ZERO);
+    for k in 0..4 {
+        ws += w[k] * f[k][0];
+        value += w[k] * f[k][1];
+        gw += grad[k] * f[k][0];
+        gv += grad[k] * f[k][1];
+    }
+    if ws <= 0.0 {
+        return None;
+    }
+    let value = value / ws;
+    // Gradient of Σwᵢuᵢ / Σwᵢ.
+    Some((value, (gv - gw * value) / ws))
+}
+
+/// The APIC gather of one chunk from the packed faces: eight particles at a time with AVX2
+/// where the CPU has it (bit-identical to the portable loop, which does the rest).
+fn gather_apic(
+    grid: &MacGrid,
+    faces: (&[[f32; 3]], &[[f32; 3]]),
+    positions: &[Vec2],
+    velocities: &mut [Vec2],
+    affine: &mut [Mat2],
+) {
+    let done = avx2::gather_apic(grid, faces, positions, velocities, affine);
+    gather_apic_portable(
+        grid,
+        faces,
+        &positions[done..],
+        &mut velocities[done..],
+        &mut affine[done..],
+    );
+}
+
+/// The APIC gather, one particle at a time: the PIC velocity and the interpolant's gradient
+/// (the reference the AVX2 kernel matches).
+pub(super) fn gather_apic_portable(
+    grid: &MacGrid,
+    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    positions: &[Vec2],
+    velocities: &mut [Vec2],
+    affine: &mut [Mat2],
+) {
     let nx = grid.nx;
     for ((&p, vel), c) in positions.iter().zip(velocities).zip(affine) {
-        let gu = gather::<true>(grid, p, U_OFFSET, 1, &grid.u, &grid.u_prev);
-        let gv = gather::<true>(grid, p, V_OFFSET, nx, &grid.v, &grid.v_prev);
+        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+        let (cu, wu, du) = bilinear_with_gradient(grid, gx, gy - 0.5);
+        let (cv, wv, dv) = bilinear_with_gradient(grid, gx - 0.5, gy);
         *c = Mat2::ZERO;
-        if let Some((value, _, gradient)) = gu {
+        if let Some((value, gradient)) = gather_faces_apic(u_faces, cu, nx, wu, du) {
             vel.x = value;
             c.x_axis = gradient;
         }
-        if let Some((value, _, gradient)) = gv {
+        if let Some((value, gradient)) = gather_faces_apic(v_faces, cv, nx, wv, dv) {
             vel.y = value;
             c.y_axis = gradient;
         }
