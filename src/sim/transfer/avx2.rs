@@ -199,6 +199,29 @@ unsafe fn stencils_avx2(grid: &MacGrid, positions: &[Vec2], mut f: impl FnMut(us
     }
 }
 
+/// Whether a gather kernel can run here on `faces`: the CPU has AVX2 and both face arrays hold
+/// a record for every cell of the grid, which is all the kernels index.
+fn gathers_here(grid: &MacGrid, faces: (&[[f32; 3]], &[[f32; 3]])) -> bool {
+    let cells = grid.nx * grid.ny;
+    let fits = faces.0.len() >= cells && faces.1.len() >= cells && grid.nx >= 2 && grid.ny >= 2;
+    fits && available()
+}
+
+/// The float offsets of the four corner records of the stencils whose lower-left nodes are `c`
+/// in three-float face records, `nx` records a row.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn corner_records(c: std::arch::x86_64::__m256i, nx: i32) -> [std::arch::x86_64::__m256i; 4] {
+    use std::arch::x86_64::*;
+    let three = _mm256_set1_epi32(3);
+    let record =
+        |offset: i32| _mm256_mullo_epi32(_mm256_add_epi32(c, _mm256_set1_epi32(offset)), three);
+    [record(0), record(1), record(nx), record(nx + 1)]
+}
+
 /// Gathers the longest multiple of eight particles from the start of `positions` with AVX2 and
 /// returns how many that was: zero where the CPU lacks AVX2, leaving every particle to the
 /// portable loop.
@@ -209,9 +232,7 @@ pub(super) fn gather(
     velocities: &mut [Vec2],
     flip_ratio: f32,
 ) -> usize {
-    let cells = grid.nx * grid.ny;
-    let fits = faces.0.len() >= cells && faces.1.len() >= cells && grid.nx >= 2 && grid.ny >= 2;
-    if !(fits && available()) {
+    if !gathers_here(grid, faces) {
         return 0;
     }
     #[cfg(target_arch = "x86_64")]
@@ -254,10 +275,7 @@ unsafe fn component(
 ) -> [std::arch::x86_64::__m256; 3] {
     use std::arch::x86_64::*;
     let (c, w) = bilinear8(fx, fy, nx, ny);
-    let three = _mm256_set1_epi32(3);
-    let record =
-        |offset: i32| _mm256_mullo_epi32(_mm256_add_epi32(c, _mm256_set1_epi32(offset)), three);
-    let corners = [record(0), record(1), record(nx), record(nx + 1)];
+    let corners = corner_records(c, nx);
     let mut sums = [_mm256_setzero_ps(); 3];
     for (k, &at) in corners.iter().enumerate() {
         for (field, sum) in sums.iter_mut().enumerate() {

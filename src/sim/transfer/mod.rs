@@ -164,27 +164,6 @@ fn bilinear(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4]) {
     )
 }
 
-/// [`bilinear`] plus each weight's gradient with respect to the position, m⁻¹ (for APIC; the
-/// same values as [`MacGrid::stencil_with_gradient`]).
-#[inline(always)]
-fn bilinear_with_gradient(grid: &MacGrid, fx: f32, fy: f32) -> (usize, [f32; 4], [Vec2; 4]) {
-    let (ix, iy) = lower_left(grid, fx, fy);
-    let tx = (fx - ix as f32).clamp(0.0, 1.0);
-    let ty = (fy - iy as f32).clamp(0.0, 1.0);
-    let (sx, sy) = (1.0 - tx, 1.0 - ty);
-    let g = grid.inv_cell_size;
-    (
-        ix as usize + iy as usize * grid.nx,
-        [sx * sy, tx * sy, sx * ty, tx * ty],
-        [
-            Vec2::new(-sy, -sx) * g,
-            Vec2::new(sy, -tx) * g,
-            Vec2::new(-ty, sx) * g,
-            Vec2::new(ty, tx) * g,
-        ],
-    )
-}
-
 /// The lower-left node `(i, j)` of the bilinear stencil of `f` (grid coordinates, shifted to
 /// the lattice), as [`bilinear`] picks it.
 #[inline(always)]

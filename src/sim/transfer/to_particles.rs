@@ -3,7 +3,7 @@
 
 use super::super::parallel::{Executor, Job, chunk_bounds, split_at_bounds};
 use super::super::{CellType, MacGrid, Transfer};
-use super::{SplatBuffers, avx2, bilinear, bilinear_with_gradient};
+use super::{SplatBuffers, avx2, bilinear};
 use glam::{Mat2, Vec2};
 
 /// Moves the projected grid velocities back to the particles.
@@ -189,9 +189,9 @@ pub(super) fn gather_apic_portable(
 ) {
     let nx = grid.nx;
     for ((&p, vel), c) in positions.iter().zip(velocities).zip(affine) {
-        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
-        let (cu, wu, du) = bilinear_with_gradient(grid, gx, gy - 0.5);
-        let (cv, wv, dv) = bilinear_with_gradient(grid, gx - 0.5, gy);
+        let (cu, wu, du) = grid.stencil_with_gradient(p, Vec2::new(0.0, 0.5));
+        let (cv, wv, dv) = grid.stencil_with_gradient(p, Vec2::new(0.5, 0.0));
+        let (cu, cv) = (cu[0], cv[0]);
         *c = Mat2::ZERO;
         if let Some((value, gradient)) = gather_faces_apic(u_faces, cu, nx, wu, du) {
             vel.x = value;

@@ -7,7 +7,6 @@
 //! loop's order without fused multiply-adds, so both give bit-identical results.
 
 use super::super::super::MacGrid;
-use super::available;
 use glam::{Mat2, Vec2};
 
 /// Gathers the longest multiple of eight particles from the start of `positions` with AVX2,
@@ -20,9 +19,7 @@ pub(in super::super) fn gather_apic(
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
 ) -> usize {
-    let cells = grid.nx * grid.ny;
-    let fits = faces.0.len() >= cells && faces.1.len() >= cells && grid.nx >= 2 && grid.ny >= 2;
-    if !(fits && available()) {
+    if !super::gathers_here(grid, faces) {
         return 0;
     }
     #[cfg(target_arch = "x86_64")]
@@ -49,8 +46,8 @@ pub(in super::super) fn gather_apic(
 }
 
 /// One velocity component for eight particles from the stencil at grid coordinates
-/// `(fx, fy)`: `(mask, value, ∂/∂x, ∂/∂y)` as the portable `gather_faces_apic` forms them;
-/// `mask` is set where some face around the particle is known.
+/// `(fx, fy)`: `(mask, value, ∂/∂x, ∂/∂y)` as the portable `gather_faces_apic` forms them from
+/// `MacGrid::stencil_with_gradient`; `mask` is set where some face around the particle is known.
 ///
 /// # Safety
 /// The CPU must have AVX2, and `faces` must point at one three-float record for each of the
@@ -76,10 +73,7 @@ unsafe fn component(
         (g(neg(ty)), g(sx)),
         (g(ty), g(tx)),
     ];
-    let three = _mm256_set1_epi32(3);
-    let record =
-        |offset: i32| _mm256_mullo_epi32(_mm256_add_epi32(c, _mm256_set1_epi32(offset)), three);
-    let corners = [record(0), record(1), record(nx), record(nx + 1)];
+    let corners = super::corner_records(c, nx);
     let zero = _mm256_setzero_ps();
     let (mut ws, mut value) = (zero, zero);
     let (mut gwx, mut gwy, mut gvx, mut gvy) = (zero, zero, zero, zero);
