@@ -9,17 +9,33 @@
 //! - **period error**: the first mode's period from the autocorrelation of that signal, against
 //!   linear theory (`resonant_period`: 1.1817 s);
 //! - **front change**: the RMS change of the dam-break front over its first second from the
-//!   resolution half as fine (it should shrink as the grid refines);
+//!   resolution half as fine (it should shrink as the grid refines). Each front is the mean of
+//!   [`FRONT_RUNS`] runs whose particles start moved by up to a quarter radius, and the CSV
+//!   gives the runs' spread about it: one run's tongue breaks up differently from the next,
+//!   and a change below that spread is sampling noise, not resolution;
 //! - **still RMS**: the RMS speed of still water after 10 s.
 
 use super::charts::Chart;
 use super::run::headless_app;
-use crate::fluid::{FluidDiagnostics, FluidSettings, SceneSettings, SloshSettings};
+use crate::fluid::FluidSystems;
+use crate::fluid::{
+    FluidDiagnostics, FluidGrid, FluidSettings, Position, SceneSettings, SloshSettings,
+};
 use crate::sim::scene::resonant_period;
 use crate::sim::{SceneKind, StepDiagnostics};
 use bevy::app::FixedMain;
+use bevy::prelude::{FixedUpdate, IntoScheduleConfigs, Query, Res, Vec2};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+/// Largest start-position jitter of an ensemble member, fraction of the particle radius.
+pub const JITTER: f32 = 0.25;
+/// Dam-break runs per resolution and treatment, each from its own jittered start.
+pub const FRONT_RUNS: u64 = 4;
+/// Fixed steps of the dam-break front measure: its first second.
+const FRONT_STEPS: u64 = 60;
 
 /// A free-surface treatment and transfer: one line on the chart.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -78,8 +94,12 @@ pub struct AccuracyRow {
     pub slosh_kept: f32,
     /// Period error against linear theory, fraction.
     pub period_error: f32,
-    /// RMS change of the dam-break front over 1 s from the resolution half as fine, m.
+    /// RMS change of the dam-break front over 1 s from the resolution half as fine, m: the
+    /// fronts are the means of [`FRONT_RUNS`] jittered runs.
     pub front_change: Option<f32>,
+    /// RMS distance of one run's front from that mean over 1 s, m: how far a single run's
+    /// front is from the ensemble's, which a change smaller than this cannot be told from.
+    pub front_spread: f32,
     /// RMS speed of still water after 10 s, m/s.
     pub still_rms: f32,
 }
@@ -92,6 +112,20 @@ pub(super) fn history(
     slosh: Option<SloshSettings>,
     steps: u64,
 ) -> Result<Vec<StepDiagnostics>, String> {
+    history_from(kind, resolution, settings, slosh, steps, None)
+}
+
+/// [`history`] with every particle first moved by up to [`JITTER`] of its radius in x and y,
+/// drawn from `seed`: one member of an ensemble of runs that differ only in how the water's
+/// continuum was sampled.
+pub(super) fn history_from(
+    kind: SceneKind,
+    resolution: u32,
+    settings: &FluidSettings,
+    slosh: Option<SloshSettings>,
+    steps: u64,
+    seed: Option<u64>,
+) -> Result<Vec<StepDiagnostics>, String> {
     let mut app = headless_app(
         settings.clone(),
         SceneSettings::builtin(kind, Some(resolution)),
@@ -102,6 +136,22 @@ pub(super) fn history(
     app.insert_resource(settings.clone());
     if let Some(s) = slosh {
         app.insert_resource(s);
+    }
+    if let Some(seed) = seed {
+        // The scene spawns in the first step's input stage: move the particles just after it.
+        let mut rng = Some(StdRng::seed_from_u64(seed));
+        app.add_systems(
+            FixedUpdate,
+            (move |grid: Res<FluidGrid>, mut particles: Query<&mut Position>| {
+                let Some(mut rng) = rng.take() else { return };
+                let amp = JITTER * grid.0.particle_radius;
+                for mut p in &mut particles {
+                    p.0 += Vec2::new(rng.random_range(-amp..amp), rng.random_range(-amp..amp));
+                }
+            })
+            .after(FluidSystems::ApplyInput)
+            .before(FluidSystems::Prepare),
+        );
     }
     Ok((0..steps)
         .map(|_| {
@@ -143,6 +193,36 @@ fn rms_difference(a: &[f32], b: &[f32]) -> f32 {
     (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f32>() / n as f32).sqrt()
 }
 
+/// The dam-break front over its first second at `resolution`, averaged over [`FRONT_RUNS`]
+/// runs from jittered starts, and the runs' RMS distance from that mean (averaged over runs).
+///
+/// One run cannot show convergence: how the thin tongue happens to break up moves a single
+/// run's front by a few centimetres, as much as a doubling of the grid does (session 8 saw
+/// the 64 → 128 → 256 change ratio swing from 0.23 to 0.85 with the sub-step cap alone).
+pub(super) fn dam_front_ensemble(
+    resolution: u32,
+    settings: &FluidSettings,
+) -> Result<(Vec<f32>, f32), String> {
+    let runs = (1..=FRONT_RUNS)
+        .map(|seed| {
+            history_from(
+                SceneKind::DamBreak,
+                resolution,
+                settings,
+                None,
+                FRONT_STEPS,
+                Some(seed),
+            )
+            .map(|h| h.iter().map(|d| d.front_x).collect::<Vec<f32>>())
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mean: Vec<f32> = (0..FRONT_STEPS as usize)
+        .map(|i| runs.iter().map(|r| r[i]).sum::<f32>() / runs.len() as f32)
+        .collect();
+    let spread = runs.iter().map(|r| rms_difference(r, &mean)).sum::<f32>() / runs.len() as f32;
+    Ok((mean, spread))
+}
+
 /// The slosh measure at `resolution`: the tank tilted 3° at once (switch mode, period 1000 s),
 /// then left to slosh for 8 s; returns the amplitude kept ([`slosh_figures`]) and the period's
 /// error against linear theory, as fractions.
@@ -175,10 +255,7 @@ pub fn measure(
         for &res in resolutions {
             progress(&format!("accuracy res {res}, {treatment:?}"));
             let (kept, period_error) = slosh_kick(res, &settings)?;
-            let dam: Vec<f32> = history(SceneKind::DamBreak, res, &settings, None, 60)?
-                .iter()
-                .map(|d| d.front_x)
-                .collect();
+            let (dam, front_spread) = dam_front_ensemble(res, &settings)?;
             let front_change = coarser_front.as_ref().map(|c| rms_difference(c, &dam));
             coarser_front = Some(dam);
             let still = history(SceneKind::Still, res, &settings, None, 600)?;
@@ -188,6 +265,7 @@ pub fn measure(
                 slosh_kept: kept,
                 period_error,
                 front_change,
+                front_spread,
                 still_rms: still.last().map_or(0.0, |d| d.rms_speed),
             });
         }
@@ -198,16 +276,17 @@ pub fn measure(
 /// The rows as CSV.
 pub fn csv(rows: &[AccuracyRow]) -> String {
     let mut out = String::from(
-        "resolution,surface,transfer,slosh_kept,period_error,front_change_m,still_rms\n",
+        "resolution,surface,transfer,slosh_kept,period_error,front_change_m,front_spread_m,still_rms\n",
     );
     for r in rows {
         let (surface, transfer) = r.treatment.csv_names();
         out.push_str(&format!(
-            "{},{surface},{transfer},{:.4},{:.4},{},{:.4e}\n",
+            "{},{surface},{transfer},{:.4},{:.4},{},{:.4},{:.4e}\n",
             r.resolution,
             r.slosh_kept,
             r.period_error,
             r.front_change.map_or("".into(), |f| format!("{f:.4}")),
+            r.front_spread,
             r.still_rms
         ));
     }
@@ -234,7 +313,7 @@ impl Chart for AccuracyChart<'_> {
                 false,
             ),
             (
-                "dam-break front change from res/2, m",
+                "dam-break front change from res/2 (4 runs), m",
                 |r| r.front_change,
                 true,
             ),
@@ -386,6 +465,35 @@ mod tests {
         let (kept, period_error) = slosh_kick(spec.resolution, &settings).expect("runs");
         assert!(kept >= 0.8, "kept {:.0}%", 100.0 * kept);
         assert!(period_error.abs() <= 0.02, "period error {period_error}");
+    }
+
+    #[test]
+    fn a_jittered_dam_break_repeats_its_seed_and_differs_from_the_lattice() {
+        // The ensemble is only an ensemble if the jitter moves the particles, and only
+        // reproducible if a seed gives the same run twice.
+        let s = Treatment::Cell.settings();
+        let front = |seed| -> Vec<f32> {
+            history_from(SceneKind::DamBreak, 32, &s, None, 30, seed)
+                .expect("runs")
+                .iter()
+                .map(|d| d.front_x)
+                .collect()
+        };
+        let (lattice, one, again, two) =
+            (front(None), front(Some(1)), front(Some(1)), front(Some(2)));
+        assert_eq!(one, again);
+        assert_ne!(one, lattice);
+        assert_ne!(one, two);
+        // Jitter of a quarter radius is a sampling change, not a different flow: the fronts
+        // stay within a few cells of each other.
+        assert!(
+            rms_difference(&one, &lattice) < 0.2,
+            "{}",
+            rms_difference(&one, &lattice)
+        );
+        let (mean, spread) = dam_front_ensemble(32, &s).expect("runs");
+        assert_eq!(mean.len(), FRONT_STEPS as usize);
+        assert!(spread > 0.0 && spread < 0.2, "{spread}");
     }
 
     #[test]
