@@ -146,13 +146,6 @@ pub struct PcgOutcome {
     pub residual: f32,
 }
 
-fn max_abs(x: &[f32], cells: &[u32]) -> f32 {
-    cells
-        .iter()
-        .map(|&c| x[c as usize].abs())
-        .fold(0.0, f32::max)
-}
-
 /// Solves `A·p = b` for the fluid cells, starting from the values already in `pressure`.
 pub fn solve_pcg(
     system: &PressureSystem,
@@ -178,7 +171,16 @@ pub fn solve_pcg(
         v.clear();
         v.resize(n, 0.0);
     }
-    let b_max = max_abs(&system.rhs, fluid_cells);
+    let chunks = CellChunks::new(fluid_cells, n, exec.threads());
+    let b_max = chunks
+        .dense
+        .iter()
+        .map(|&(lo, hi)| {
+            system.rhs[lo..hi]
+                .iter()
+                .fold(0.0f32, |m, b| m.max(b.abs()))
+        })
+        .fold(0.0, f32::max);
     if b_max < 1e-12 {
         for &c in fluid_cells {
             pressure[c as usize] = 0.0;
@@ -197,11 +199,22 @@ pub fn solve_pcg(
         multigrid,
     } = buffers;
 
-    for &c in fluid_cells {
-        let c = c as usize;
-        r[c] = system.rhs[c] - system.apply(pressure, c);
+    // r ← b − A·p, fused with max|r|.
+    let mut maxima = [0.0f32; CHUNKS];
+    {
+        let p = &*pressure;
+        let jobs: Vec<Job> = split_at_bounds(r, &chunks.grid)
+            .into_iter()
+            .zip(maxima.iter_mut())
+            .zip(chunks.grid.iter().zip(chunks.dense))
+            .map(|((r, max), (&at, (lo, hi)))| {
+                Box::new(move || *max = residual_dense(system, p, &mut r[lo - at..hi - at], lo))
+                    as Job
+            })
+            .collect();
+        chunks.run(exec, jobs);
     }
-    let mut r_max = max_abs(r, fluid_cells);
+    let mut r_max = maxima.iter().copied().fold(0.0, f32::max);
     if r_max <= goal {
         return PcgOutcome {
             iterations: 0,
@@ -213,7 +226,6 @@ pub fn solve_pcg(
         Preconditioner::Multigrid => multigrid.build(system, shape.cell_type, shape.ny),
     }
     let precon = &*precon;
-    let chunks = CellChunks::new(fluid_cells, n, exec.threads());
     let mut precondition = |r: &[f32], z: &mut [f32]| -> f64 {
         match preconditioner {
             Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, z),
@@ -224,9 +236,8 @@ pub fn solve_pcg(
         }
     };
     let mut sigma = precondition(r, z);
-    for &c in fluid_cells {
-        s[c as usize] = z[c as usize];
-    }
+    // Both are zero outside the fluid.
+    s.copy_from_slice(z);
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
@@ -303,6 +314,26 @@ pub fn solve_pcg(
         iterations,
         residual: r_max / b_max,
     }
+}
+
+/// `r ← b − A·p` over the stretch starting at grid index `lo` (zero where the diagonal is),
+/// returning `max|r|`: the arithmetic of `b − `[`PressureSystem::apply`], in its order.
+fn residual_dense(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: usize) -> f32 {
+    let (n, nx) = (r.len(), system.nx);
+    if n == 0 {
+        return 0.0;
+    }
+    let hi = lo + n;
+    let (diag, b, centre) = (&system.diag[lo..hi], &system.rhs[lo..hi], &p[lo..hi]);
+    let (left, right) = (&p[lo - 1..hi - 1], &p[lo + 1..hi + 1]);
+    let (down, up) = (&p[lo - nx..hi - nx], &p[lo + nx..hi + nx]);
+    let mut max = 0.0f32;
+    for k in 0..n {
+        let q = b[k] - (diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]));
+        r[k] = if diag[k] != 0.0 { q } else { 0.0 };
+        max = max.max(r[k].abs());
+    }
+    max
 }
 
 /// `z ← A·s` over the stretch starting at grid index `lo` (zero where the diagonal is), returning

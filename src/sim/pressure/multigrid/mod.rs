@@ -91,6 +91,16 @@ impl Level {
 
     /// Builds the stencil, the fluid cell list and the row spans from `kind`.
     fn build_stencil(&mut self) {
+        self.build_cells(None);
+    }
+
+    /// The fluid cell list and the row spans from `kind`, with the stencil counted from the
+    /// open neighbours, or copied from `given` (`diag`, `1 / diag`, non-zero at every fluid
+    /// cell).
+    fn build_cells(&mut self, given: Option<(&[f32], &[f32])>) {
+        // `1 / n` for the neighbour counts a re-discretised level can have: the quotients the
+        // division would give, without its latency in the loop.
+        const INV: [f32; 5] = [0.0, 1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0];
         let nx = self.nx;
         self.cells.clear();
         self.spans.clear();
@@ -104,16 +114,21 @@ impl Level {
                 if self.kind[c] != FLUID {
                     continue;
                 }
-                let k = &self.kind;
-                let open = |k: u8| (k != SOLID) as u32 as f32;
-                let diag = open(k[c - 1]) + open(k[c + 1]) + open(k[c - nx]) + open(k[c + nx]);
-                if diag == 0.0 {
-                    // Walled in on all sides: no equation.
-                    self.kind[c] = SOLID;
-                    continue;
+                if let Some((diag, inv)) = given {
+                    self.diag[c] = diag[c];
+                    self.inv_diag[c] = inv[c];
+                } else {
+                    let k = &self.kind;
+                    let open = |k: u8| (k != SOLID) as usize;
+                    let count = open(k[c - 1]) + open(k[c + 1]) + open(k[c - nx]) + open(k[c + nx]);
+                    if count == 0 {
+                        // Walled in on all sides: no equation.
+                        self.kind[c] = SOLID;
+                        continue;
+                    }
+                    self.diag[c] = count as f32;
+                    self.inv_diag[c] = INV[count];
                 }
-                self.diag[c] = diag;
-                self.inv_diag[c] = 1.0 / diag;
                 self.cells.push(c as u32);
                 if lo == hi {
                     lo = i;
@@ -143,6 +158,11 @@ impl Multigrid {
     /// Builds the levels for the system of the fine grid (`cell_type` with `system`'s stencil).
     pub fn build(&mut self, system: &PressureSystem, cell_type: &[CellType], ny: usize) {
         let nx = system.nx;
+        assert_eq!(
+            system.inv_diag.len(),
+            system.diag.len(),
+            "the system's 1/diag is built"
+        );
         if self.levels.is_empty() {
             self.levels.push(Level::default());
         }
@@ -156,14 +176,9 @@ impl Multigrid {
                     _ => SOLID,
                 };
             }
-            fine.build_stencil();
             // The finest level is the system itself (its air faces may carry ghost-fluid
-            // weights), not a re-discretisation.
-            for &c in &fine.cells {
-                let c = c as usize;
-                fine.diag[c] = system.diag[c];
-                fine.inv_diag[c] = 1.0 / system.diag[c];
-            }
+            // weights), not a re-discretisation; its fluid cells all have `diag > 0`.
+            fine.build_cells(Some((&system.diag, &system.inv_diag)));
         }
         let mut used = 1;
         loop {
@@ -316,6 +331,11 @@ pub(in crate::sim::pressure) mod tests_support {
                 system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
             }
         }
+        system.inv_diag = system
+            .diag
+            .iter()
+            .map(|&d| if d > 0.0 { 1.0 / d } else { 0.0 })
+            .collect();
         (system, types)
     }
 }
