@@ -65,6 +65,44 @@ fn ecs_pipeline_reproduces_the_core_bit_for_bit() {
 }
 
 #[test]
+fn a_sub_stepped_step_reports_the_divergence_of_its_last_projection() {
+    // The sandbox measures the divergence left behind only in a step's last sub-step (the
+    // diagnostics read no other); the core measures every projection. A small CFL cap makes
+    // the dam break sub-step, and both must report the same figures.
+    let cfl = 0.5;
+    let mut app = app_with(SceneKind::DamBreak, 32, 60.0, |app| {
+        app.insert_resource(FluidSettings {
+            max_cfl: cfl,
+            ..FluidSettings::default()
+        });
+    });
+    run_steps(&mut app, 30, 1000);
+    let scene = flipbox::scene_file::builtin_spec(SceneKind::DamBreak)
+        .unwrap()
+        .build(Some(32))
+        .unwrap();
+    let mut sim = Simulation::new(scene);
+    sim.params.max_cfl = cfl;
+    for _ in 0..30 {
+        sim.step(1.0 / 60.0);
+    }
+    let (ecs, core) = (last(&app), sim.diagnostics);
+    assert!(
+        ecs.substeps > 1,
+        "{} sub-steps: the test needs several",
+        ecs.substeps
+    );
+    assert_eq!(hash(&mut app), sim.state_hash());
+    assert!(
+        ecs.div_rms > 0.0 && ecs.div_max > 0.0,
+        "{} {}",
+        ecs.div_rms,
+        ecs.div_max
+    );
+    assert_eq!((ecs.div_rms, ecs.div_max), (core.div_rms, core.div_max));
+}
+
+#[test]
 fn five_fps_catches_up_and_one_second_frames_slow_down_gracefully() {
     let mut app = app(SceneKind::Tank, 40, 5.0);
     for frame in 1..=10u64 {

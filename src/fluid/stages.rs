@@ -337,7 +337,15 @@ fn density(
 
 fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: ResMut<SubstepPlan>) {
     let t = Instant::now();
-    let stats = step::project(&mut grid.0, &active.0, plan.current.dt, &TaskPoolExecutor);
+    // Only the last sub-step's divergence reaches the diagnostics.
+    let last = plan.clock.left == 0;
+    let stats = step::project(
+        &mut grid.0,
+        &active.0,
+        plan.current.dt,
+        last,
+        &TaskPoolExecutor,
+    );
     plan.iterations += stats.iterations;
     plan.last = stats;
     plan.times.project += elapsed_ms(t);

@@ -176,7 +176,7 @@ impl Simulation {
         step::update_density(state, pos, &Serial);
         times.density += elapsed_ms(t);
         let t = Instant::now();
-        let stats = step::project(state, params, dt, &Serial);
+        let stats = step::project(state, params, dt, true, &Serial);
         step::couple(state, &mut self.obstacles, params, dt);
         times.project += elapsed_ms(t);
         let t = Instant::now();

@@ -452,15 +452,24 @@ pub fn update_density(state: &mut FluidState, positions: &[Vec2], exec: &impl Ex
     state.grid.density = out;
 }
 
-/// Stage 6: pressure projection.
+/// Stage 6: pressure projection; `measure` asks for the divergence it leaves behind (see
+/// [`pressure::project`]).
 pub fn project(
     state: &mut FluidState,
     params: &FluidParams,
     dt: f32,
+    measure: bool,
     exec: &impl Executor,
 ) -> ProjectionStats {
     let stats = if params.fluid_solve {
-        pressure::project(&mut state.grid, &mut state.pressure, params, dt, exec)
+        pressure::project(
+            &mut state.grid,
+            &mut state.pressure,
+            params,
+            dt,
+            measure,
+            exec,
+        )
     } else {
         ProjectionStats::default()
     };

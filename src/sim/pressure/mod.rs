@@ -105,11 +105,16 @@ fn drift_target(grid: &MacGrid, c: usize, stiffness_h_over_dt: f32) -> f32 {
 }
 
 /// Projects the grid velocity onto its divergence-free part (plus the drift target) over `dt`.
+///
+/// The divergence left behind (`div_max`, `div_rms`) costs a pass over the fluid as long as the
+/// assembly's; it is measured only when `measure` asks (the diagnostics read it once a step,
+/// after the last sub-step) and is zero otherwise.
 pub fn project(
     grid: &mut MacGrid,
     workspace: &mut PressureWorkspace,
     params: &FluidParams,
     dt: f32,
+    measure: bool,
     exec: &impl Executor,
 ) -> ProjectionStats {
     let n = grid.len();
@@ -209,7 +214,8 @@ pub fn project(
 
     // The divergence error left behind, in 1/s.
     let (mut max, mut sum2) = (0.0f32, 0.0f64);
-    for &c in &grid.fluid_cells {
+    let measured: &[u32] = if measure { &grid.fluid_cells } else { &[] };
+    for &c in measured {
         let c = c as usize;
         if system.diag[c] == 0.0 {
             continue;
