@@ -358,6 +358,7 @@ mod tests {
                 &mut PressureWorkspace::default(),
                 &params,
                 1.0 / 60.0,
+                true,
                 &Serial,
             );
             let after = max_div(&grid);
@@ -387,6 +388,7 @@ mod tests {
             &mut PressureWorkspace::default(),
             &params,
             1.0 / 60.0,
+            true,
             &Serial,
         );
         let mut grid = messy_grid();
@@ -400,6 +402,7 @@ mod tests {
             &mut PressureWorkspace::default(),
             &sor,
             1.0 / 60.0,
+            true,
             &Serial,
         );
         assert!(pcg.iterations < 60, "PCG took {}", pcg.iterations);
