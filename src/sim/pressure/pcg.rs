@@ -74,6 +74,29 @@ impl CellChunks {
         }
     }
 
+    /// Runs `f(stretch, lo)` for each run, where `stretch` is `out` at grid indices
+    /// `dense[k].0..dense[k].1` and `lo` is its first grid index, and returns each run's result
+    /// in run order (so that merging them does not depend on the thread count).
+    fn map_stretches<R: Send + Default + Copy>(
+        &self,
+        exec: &impl Executor,
+        out: &mut [f32],
+        f: impl Fn(&mut [f32], usize) -> R + Sync,
+    ) -> [R; CHUNKS] {
+        let mut results = [R::default(); CHUNKS];
+        let f = &f;
+        let jobs: Vec<Job> = split_at_bounds(out, &self.grid)
+            .into_iter()
+            .zip(results.iter_mut())
+            .zip(self.grid.iter().zip(self.dense))
+            .map(|((out, result), (&at, (lo, hi)))| {
+                Box::new(move || *result = f(&mut out[lo - at..hi - at], lo)) as Job
+            })
+            .collect();
+        self.run(exec, jobs);
+        results
+    }
+
     /// `x · y` over the stretches, summed per run (in four interleaved partial sums, so the loop
     /// can vectorise) and then in run order: the same result on any number of threads.
     fn dot(&self, exec: &impl Executor, x: &[f32], y: &[f32]) -> f64 {
@@ -200,20 +223,8 @@ pub fn solve_pcg(
     } = buffers;
 
     // r ← b − A·p, fused with max|r|.
-    let mut maxima = [0.0f32; CHUNKS];
-    {
-        let p = &*pressure;
-        let jobs: Vec<Job> = split_at_bounds(r, &chunks.grid)
-            .into_iter()
-            .zip(maxima.iter_mut())
-            .zip(chunks.grid.iter().zip(chunks.dense))
-            .map(|((r, max), (&at, (lo, hi)))| {
-                Box::new(move || *max = residual_dense(system, p, &mut r[lo - at..hi - at], lo))
-                    as Job
-            })
-            .collect();
-        chunks.run(exec, jobs);
-    }
+    let p = &*pressure;
+    let maxima = chunks.map_stretches(exec, r, |r, lo| residual_dense(system, p, r, lo));
     let mut r_max = maxima.iter().copied().fold(0.0, f32::max);
     if r_max <= goal {
         return PcgOutcome {
@@ -242,20 +253,8 @@ pub fn solve_pcg(
     while iterations < max_iterations {
         iterations += 1;
         // z ← A·s, fused with s·z.
-        let mut parts = [0.0f64; CHUNKS];
-        {
-            let s = &*s;
-            let jobs: Vec<Job> = split_at_bounds(z, &chunks.grid)
-                .into_iter()
-                .zip(parts.iter_mut())
-                .zip(chunks.grid.iter().zip(chunks.dense))
-                .map(|((z, part), (&at, (lo, hi)))| {
-                    Box::new(move || *part = apply_dense(system, s, &mut z[lo - at..hi - at], lo))
-                        as Job
-                })
-                .collect();
-            chunks.run(exec, jobs);
-        }
+        let search = &*s;
+        let parts = chunks.map_stretches(exec, z, |z, lo| apply_dense(system, search, z, lo));
         let sz: f64 = parts.iter().sum();
         if sz <= 0.0 {
             break;
@@ -293,21 +292,12 @@ pub fn solve_pcg(
         }
         let sigma_new = precondition(r, z);
         let beta = (sigma_new / sigma) as f32;
-        {
-            let z = &*z;
-            let jobs: Vec<Job> = split_at_bounds(s, &chunks.grid)
-                .into_iter()
-                .zip(chunks.grid.iter().zip(chunks.dense))
-                .map(|(s, (&at, (lo, hi)))| {
-                    Box::new(move || {
-                        for (s, z) in s[lo - at..hi - at].iter_mut().zip(&z[lo..hi]) {
-                            *s = z + beta * *s;
-                        }
-                    }) as Job
-                })
-                .collect();
-            chunks.run(exec, jobs);
-        }
+        let z = &*z;
+        chunks.map_stretches(exec, s, |s, lo| {
+            for (s, z) in s.iter_mut().zip(&z[lo..]) {
+                *s = z + beta * *s;
+            }
+        });
         sigma = sigma_new;
     }
     PcgOutcome {
