@@ -20,24 +20,14 @@ fn obstacles(app: &mut App) -> Vec<(Entity, flipbox::sim::Obstacle)> {
 }
 
 fn scene_particles(kind: SceneKind) -> usize {
-    flipbox::scene_file::builtin_spec(kind)
-        .unwrap()
-        .build(None)
-        .unwrap()
-        .positions
-        .len()
+    builtin_scene(kind, None).positions.len()
 }
 
 #[test]
 fn keys_pause_step_toggle_sloshing_remove_obstacles_reset_and_pick_scenes() {
     let mut app = controls_app(SceneKind::Tank, 40);
     run_steps(&mut app, 3, 20);
-    let initial = flipbox::scene_file::builtin_spec(SceneKind::Tank)
-        .unwrap()
-        .build(Some(40))
-        .unwrap()
-        .positions
-        .len();
+    let initial = builtin_scene(SceneKind::Tank, Some(40)).positions.len();
 
     tap(&mut app, KeyCode::Space);
     assert!(app.world().resource::<StepControl>().paused);

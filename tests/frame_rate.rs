@@ -52,11 +52,7 @@ fn tank_gives_the_same_state_at_20_60_and_144_fps() {
 fn ecs_pipeline_reproduces_the_core_bit_for_bit() {
     let mut app = app(SceneKind::DamBreak, 32, 60.0);
     run_steps(&mut app, 45, 1000);
-    let scene = flipbox::scene_file::builtin_spec(SceneKind::DamBreak)
-        .unwrap()
-        .build(Some(32))
-        .unwrap();
-    let mut sim = Simulation::new(scene);
+    let mut sim = Simulation::new(builtin_scene(SceneKind::DamBreak, Some(32)));
     for _ in 0..45 {
         sim.step(1.0 / 60.0);
     }
@@ -77,11 +73,7 @@ fn a_sub_stepped_step_reports_the_divergence_of_its_last_projection() {
         });
     });
     run_steps(&mut app, 30, 1000);
-    let scene = flipbox::scene_file::builtin_spec(SceneKind::DamBreak)
-        .unwrap()
-        .build(Some(32))
-        .unwrap();
-    let mut sim = Simulation::new(scene);
+    let mut sim = Simulation::new(builtin_scene(SceneKind::DamBreak, Some(32)));
     sim.params.max_cfl = cfl;
     for _ in 0..30 {
         sim.step(1.0 / 60.0);

@@ -233,14 +233,7 @@ fn paused_nothing_changes_and_a_step_request_runs_exactly_one_step() {
 fn settings_changes_rebuild_cleanly_and_out_of_range_values_are_clamped() {
     let mut app = app(SceneKind::Tank, 40, 60.0);
     run_steps(&mut app, 5, 50);
-    let expected = |kind, res| {
-        flipbox::scene_file::builtin_spec(kind)
-            .unwrap()
-            .build(Some(res))
-            .unwrap()
-            .positions
-            .len()
-    };
+    let expected = |kind, res| builtin_scene(kind, Some(res)).positions.len();
     app.world_mut().resource_mut::<SceneSettings>().resolution = Some(60);
     app.update();
     assert_eq!(particle_count(&mut app), expected(SceneKind::Tank, 60));

@@ -151,3 +151,11 @@ pub fn mouse(app: &mut App, button: MouseButton, state: ButtonState) {
 pub fn point(app: &mut App, at: Option<Vec2>) {
     app.world_mut().resource_mut::<PointerState>().world = at;
 }
+
+/// The built-in scene `kind` built by the core at `resolution` (the file's own when `None`).
+pub fn builtin_scene(kind: SceneKind, resolution: Option<u32>) -> flipbox::sim::Scene {
+    flipbox::scene_file::builtin_spec(kind)
+        .expect("built-in scene parses")
+        .build(resolution)
+        .expect("built-in scene builds")
+}
