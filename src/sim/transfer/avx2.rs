@@ -7,7 +7,9 @@
 //! portable gather and splat at about 30 ns a particle each at res 200, most of it scalar
 //! bookkeeping: two or three bilinear stencils a particle (float to int, clamps, four weights
 //! each), and for the gather 24 loads from three-float face records. Here the stencils are
-//! computed for eight particles in one go and the gather's loads are hardware gathers; the
+//! computed for eight particles in one go, and the gather loads each pair of neighbouring
+//! records with one load a particle and transposes eight particles' loads into registers
+//! ([`corner_fields`]; hardware gathers were several times slower on AMD's cores); the
 //! splat's additions stay scalar, in particle order (eight lanes would collide on shared faces).
 //!
 //! Each kernel performs the portable loop's operations in the same order, lane by lane, and uses
@@ -207,21 +209,6 @@ fn gathers_here(grid: &MacGrid, faces: (&[[f32; 3]], &[[f32; 3]])) -> bool {
     fits && available()
 }
 
-/// The float offsets of the four corner records of the stencils whose lower-left nodes are `c`
-/// in three-float face records, `nx` records a row.
-///
-/// # Safety
-/// The CPU must have AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn corner_records(c: std::arch::x86_64::__m256i, nx: i32) -> [std::arch::x86_64::__m256i; 4] {
-    use std::arch::x86_64::*;
-    let three = _mm256_set1_epi32(3);
-    let record =
-        |offset: i32| _mm256_mullo_epi32(_mm256_add_epi32(c, _mm256_set1_epi32(offset)), three);
-    [record(0), record(1), record(nx), record(nx + 1)]
-}
-
 /// Gathers the longest multiple of eight particles from the start of `positions` with AVX2 and
 /// returns how many that was: zero where the CPU lacks AVX2, leaving every particle to the
 /// portable loop.
@@ -261,6 +248,12 @@ pub(super) fn gather(
 /// One velocity component for eight particles: `(known, value, change)` as the portable
 /// `gather_faces` sums them, from the stencil at grid coordinates `(fx, fy)`.
 ///
+/// A stencil's two lower corners are neighbouring records, six floats in a row, and so are its
+/// two upper ones: each pair comes in with one load per particle, and an 8×8 transpose turns
+/// the eight particles' loads into one register per corner and field. Hardware gathers (one per
+/// corner and field, 12 a component) cost several times more on AMD's cores, where a perf
+/// profile put them at 14% of a res-200 step on one core.
+///
 /// # Safety
 /// The CPU must have AVX2, and `faces` must point at one three-float record for each of the
 /// grid's `nx × ny` cells.
@@ -275,18 +268,92 @@ unsafe fn component(
 ) -> [std::arch::x86_64::__m256; 3] {
     use std::arch::x86_64::*;
     let (c, w) = bilinear8(fx, fy, nx, ny);
-    let corners = corner_records(c, nx);
+    // SAFETY: the caller's contract, and `c` comes from `bilinear8`'s clamps.
+    let corners = unsafe { corner_fields(faces, c, nx) };
     let mut sums = [_mm256_setzero_ps(); 3];
-    for (k, &at) in corners.iter().enumerate() {
-        for (field, sum) in sums.iter_mut().enumerate() {
-            let index = _mm256_add_epi32(at, _mm256_set1_epi32(field as i32));
-            // SAFETY: `c + nx + 1 ≤ (nx − 1) + (ny − 1)·nx < nx·ny` by the clamps, so every
-            // record index is inside `faces` (the caller's contract).
-            let f = unsafe { _mm256_i32gather_ps::<4>(faces, index) };
+    for (k, fields) in corners.iter().enumerate() {
+        for (sum, &f) in sums.iter_mut().zip(fields) {
             *sum = _mm256_add_ps(*sum, _mm256_mul_ps(w[k], f));
         }
     }
     sums
+}
+
+/// The three fields of the four corner records of eight stencils whose lower-left nodes are `c`
+/// (`[corner][field]`, corners `c`, `c + 1`, `c + nx`, `c + nx + 1`), loaded a pair of neighbouring
+/// records at a time and transposed into one register per corner and field.
+///
+/// # Safety
+/// The CPU must have AVX2; `faces` must point at one three-float record for each of the grid's
+/// cells, and `c` be clamped as [`bilinear8`] clamps it (so `c + nx + 1` is a cell).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn corner_fields(
+    faces: *const f32,
+    c: std::arch::x86_64::__m256i,
+    nx: i32,
+) -> [[std::arch::x86_64::__m256; 3]; 4] {
+    use std::arch::x86_64::*;
+    let mut lower_left = [0i32; 8];
+    // SAFETY: a store of eight integers into a local array of eight.
+    unsafe { _mm256_storeu_si256(lower_left.as_mut_ptr() as *mut __m256i, c) };
+    // The first six floats: two records.
+    let pair = _mm256_setr_epi32(-1, -1, -1, -1, -1, -1, 0, 0);
+    let rows = |offset: i32| -> [__m256; 8] {
+        std::array::from_fn(|p| {
+            let at = (3 * (lower_left[p] + offset)) as usize;
+            // SAFETY: `c + nx + 1 ≤ (nx − 1) + (ny − 1)·nx < nx·ny` by the clamps, so both
+            // records read (`c + offset` and the next) are inside `faces` (the caller's
+            // contract); the masked-off lanes are not read.
+            unsafe { _mm256_maskload_ps(faces.add(at), pair) }
+        })
+    };
+    let (lower, upper) = (transpose8(rows(0)), transpose8(rows(nx)));
+    [
+        [lower[0], lower[1], lower[2]],
+        [lower[3], lower[4], lower[5]],
+        [upper[0], upper[1], upper[2]],
+        [upper[3], upper[4], upper[5]],
+    ]
+}
+
+/// `out[m]`'s lane `p` is `rows[p]`'s lane `m`.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
+    use std::arch::x86_64::*;
+    // Pairs of rows interleaved, then quads, then the 128-bit halves swapped into place.
+    let t: [__m256; 8] = std::array::from_fn(|k| {
+        let (a, b) = (r[k / 2 * 2], r[k / 2 * 2 + 1]);
+        if k % 2 == 0 {
+            _mm256_unpacklo_ps(a, b)
+        } else {
+            _mm256_unpackhi_ps(a, b)
+        }
+    });
+    let s = [
+        _mm256_shuffle_ps::<0x44>(t[0], t[2]),
+        _mm256_shuffle_ps::<0xEE>(t[0], t[2]),
+        _mm256_shuffle_ps::<0x44>(t[1], t[3]),
+        _mm256_shuffle_ps::<0xEE>(t[1], t[3]),
+        _mm256_shuffle_ps::<0x44>(t[4], t[6]),
+        _mm256_shuffle_ps::<0xEE>(t[4], t[6]),
+        _mm256_shuffle_ps::<0x44>(t[5], t[7]),
+        _mm256_shuffle_ps::<0xEE>(t[5], t[7]),
+    ];
+    [
+        _mm256_permute2f128_ps::<0x20>(s[0], s[4]),
+        _mm256_permute2f128_ps::<0x20>(s[1], s[5]),
+        _mm256_permute2f128_ps::<0x20>(s[2], s[6]),
+        _mm256_permute2f128_ps::<0x20>(s[3], s[7]),
+        _mm256_permute2f128_ps::<0x31>(s[0], s[4]),
+        _mm256_permute2f128_ps::<0x31>(s[1], s[5]),
+        _mm256_permute2f128_ps::<0x31>(s[2], s[6]),
+        _mm256_permute2f128_ps::<0x31>(s[3], s[7]),
+    ]
 }
 
 /// The kernel: the portable `gather_flip` for eight particles a time.

@@ -73,19 +73,12 @@ unsafe fn component(
         (g(neg(ty)), g(sx)),
         (g(ty), g(tx)),
     ];
-    let corners = super::corner_records(c, nx);
+    // SAFETY: the caller's contract, and `c` comes from `bilinear8_parts`' clamps.
+    let corners = unsafe { super::corner_fields(faces, c, nx) };
     let zero = _mm256_setzero_ps();
     let (mut ws, mut value) = (zero, zero);
     let (mut gwx, mut gwy, mut gvx, mut gvy) = (zero, zero, zero, zero);
-    for (k, &at) in corners.iter().enumerate() {
-        // SAFETY: `c + nx + 1 ≤ (nx − 1) + (ny − 1)·nx < nx·ny` by the clamps, so every record
-        // index is inside `faces` (the caller's contract).
-        let (known, u) = unsafe {
-            (
-                _mm256_i32gather_ps::<4>(faces, at),
-                _mm256_i32gather_ps::<4>(faces, _mm256_add_epi32(at, _mm256_set1_epi32(1))),
-            )
-        };
+    for (k, &[known, u, _]) in corners.iter().enumerate() {
         let (dx, dy) = grad[k];
         ws = _mm256_add_ps(ws, _mm256_mul_ps(w[k], known));
         value = _mm256_add_ps(value, _mm256_mul_ps(w[k], u));
