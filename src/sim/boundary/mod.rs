@@ -12,6 +12,8 @@
 //! particles they stop a centre one radius short of their faces, along its path, so a fast
 //! particle stops at the first wall it meets instead of jumping a thin one.
 
+mod untouched;
+
 use super::{MacGrid, Walls};
 use glam::Vec2;
 
@@ -241,12 +243,66 @@ pub fn collide_particles(
     radius: f32,
     stop_at_walls: bool,
 ) -> LeakCount {
+    let skip = untouched::available();
+    let solids = (detect, obstacles);
+    collide_particles_with(
+        positions,
+        velocities,
+        motion,
+        solids,
+        walls,
+        tank,
+        radius,
+        stop_at_walls,
+        skip,
+    )
+}
+
+/// [`collide_particles`], skipping untouched groups of eight only if `skip` (tests compare both).
+#[expect(
+    clippy::too_many_arguments,
+    reason = "collide_particles' arguments and the switch"
+)]
+fn collide_particles_with(
+    positions: &mut [Vec2],
+    velocities: &mut [Vec2],
+    motion: SubstepMotion,
+    (detect, obstacles): (&[Obstacle], &[Obstacle]),
+    walls: (&Walls, bool),
+    tank: Tank,
+    radius: f32,
+    stop_at_walls: bool,
+    skip: bool,
+) -> LeakCount {
     let (walls, fix_walls) = walls;
     let mut count = LeakCount::default();
     let beyond = Vec2::splat(motion.escape.max(radius + tank.wall));
     let limits = (tank.min - beyond, tank.max + beyond);
     let wall_margin = radius.max(0.0);
-    for (k, (p, v)) in positions.iter_mut().zip(velocities.iter_mut()).enumerate() {
+    // Groups of eight that touch nothing are skipped whole (see `untouched`); the user's walls
+    // always go particle by particle.
+    let fast = skip && !walls.any();
+    let reach = untouched::Reach {
+        motion: &motion,
+        detect,
+        obstacles,
+        tank,
+        radius,
+    };
+    let n = positions.len().min(velocities.len());
+    let (mut next_group, mut skip_to) = (0, 0);
+    for k in 0..n {
+        if k < skip_to {
+            continue;
+        }
+        if fast && k == next_group {
+            next_group = k + 8;
+            if untouched::all_eight(positions, velocities, k, reach) {
+                skip_to = k + 8;
+                continue;
+            }
+        }
+        let (p, v) = (&mut positions[k], &mut velocities[k]);
         if !p.is_finite() || !v.is_finite() {
             continue;
         }
@@ -452,6 +508,102 @@ mod tests {
                     Vec2::new(-3.0, 2.0)
                 }
             );
+        }
+    }
+
+    #[test]
+    fn skipping_untouched_groups_of_eight_changes_no_particle_and_no_count() {
+        use rand::rngs::StdRng;
+        use rand::{RngExt, SeedableRng};
+        let tank = Tank {
+            min: Vec2::splat(0.1),
+            max: Vec2::new(3.9, 1.9),
+            wall: 0.1,
+        };
+        // A fast obstacle (the sub-step plan would cut this step; here the paths cross it), a
+        // resting one, and particles everywhere: in the water, against the walls, out of the
+        // tank, inside and across the disks, and some not finite.
+        let disks = [
+            Obstacle {
+                position: Vec2::new(1.0, 1.0),
+                velocity: Vec2::new(30.0, -5.0),
+                radius: 0.2,
+                kind: BodyKind::Draggable,
+            },
+            Obstacle::at_rest(Vec2::new(3.0, 0.5), 0.3),
+        ];
+        let mut rng = StdRng::seed_from_u64(11);
+        let n = 20_000;
+        let mut positions: Vec<Vec2> = (0..n)
+            .map(|_| match rng.random_range(0..20) {
+                0 => Vec2::new(rng.random_range(-0.5..4.5), rng.random_range(-0.5..2.5)),
+                1 => Vec2::new(0.1, rng.random_range(0.1..1.9)),
+                2 => Vec2::new(f32::NAN, 1.0),
+                _ => Vec2::new(rng.random_range(0.1..3.9), rng.random_range(0.1..1.9)),
+            })
+            .collect();
+        // Kept in runs, as the sorted particles are, so that whole groups are quiet.
+        positions.sort_by(|a, b| a.x.total_cmp(&b.x));
+        let velocities: Vec<Vec2> = (0..n)
+            .map(|k| match k % 97 {
+                0 => Vec2::new(f32::INFINITY, 0.0),
+                _ => Vec2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)),
+            })
+            .collect();
+        let kept: Vec<Vec2> = positions
+            .iter()
+            .zip(&velocities)
+            .map(|(p, v)| *p - *v * 0.01)
+            .collect();
+        for start in [&[][..], &kept[..]] {
+            let motion = SubstepMotion {
+                dt: 0.01,
+                dv: Vec2::new(0.0, -0.1),
+                start,
+                escape: 0.1,
+            };
+            let run = |skip: bool| {
+                let (mut p, mut v) = (positions.clone(), velocities.clone());
+                let count = collide_particles_with(
+                    &mut p,
+                    &mut v,
+                    motion,
+                    (&disks, &disks),
+                    (&Walls::default(), true),
+                    tank,
+                    0.01,
+                    false,
+                    skip,
+                );
+                (p, v, count)
+            };
+            let (slow, fast) = (run(false), run(untouched::available()));
+            assert!(slow.2.total() > 0, "the scene has faults to count");
+            assert_eq!(slow.2, fast.2);
+            let bits = |x: &[Vec2]| {
+                x.iter()
+                    .map(|p| (p.x.to_bits(), p.y.to_bits()))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&slow.0), bits(&fast.0));
+            assert_eq!(bits(&slow.1), bits(&fast.1));
+            if untouched::available() {
+                let reach = untouched::Reach {
+                    motion: &motion,
+                    detect: &disks,
+                    obstacles: &disks,
+                    tank,
+                    radius: 0.01,
+                };
+                let quiet = (0..n / 8)
+                    .filter(|g| untouched::all_eight(&positions, &velocities, 8 * g, reach))
+                    .count();
+                assert!(
+                    quiet > n / 8 / 4 && quiet < n / 8,
+                    "{quiet} of {} groups quiet",
+                    n / 8
+                );
+            }
         }
     }
 }
