@@ -223,7 +223,6 @@ fn splat_velocities<const APIC: bool>(
     acc.occupied.clear();
     acc.occupied.resize(len, false);
     let at = lo * nx;
-    let corners = [0, 1, nx, nx + 1];
     let mut add = |k: usize, s: &Stencils| {
         let (p, vel) = (positions[k], velocities[k]);
         acc.occupied[s.cell - at] = true;
@@ -252,9 +251,7 @@ fn splat_velocities<const APIC: bool>(
         }
         add_pairs(u, nx, wu, du);
         add_pairs(v, nx, wv, dv);
-        for (n, &o) in corners.iter().enumerate() {
-            d[o] += wd[n];
-        }
+        add_weights(d, nx, wd);
     };
     let done = avx2::for_each_stencil(grid, positions, &mut add);
     for (k, &p) in positions.iter().enumerate().skip(done) {
@@ -292,6 +289,33 @@ fn add_pairs(acc: &mut [[f32; 2]], nx: usize, w: [f32; 4], value: [f32; 4]) {
     for (n, o) in [0, 1, nx, nx + 1].into_iter().enumerate() {
         acc[o][0] += w[n] * value[n];
         acc[o][1] += w[n];
+    }
+}
+
+/// Adds the four weights of a bilinear stencil to the accumulators `acc` (lower-left node first,
+/// `nx` nodes a row): `acc[o] += w`, a row's two corners in one SSE2 read-modify-write of two
+/// floats, as [`add_pairs`] does for the faces (the same additions, so the same result).
+#[inline(always)]
+fn add_weights(acc: &mut [f32], nx: usize, w: [f32; 4]) {
+    assert!(acc.len() >= nx + 2);
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        let ptr = acc.as_mut_ptr();
+        // SAFETY: SSE2 is part of the x86-64 baseline; the corners are `acc[0..2]` and
+        // `acc[nx..nx + 2]`, inside `acc` (asserted), two floats each.
+        unsafe {
+            for (row, n) in [(0, 0), (nx, 2)] {
+                let at = ptr.add(row) as *mut __m128i;
+                let old = _mm_castsi128_ps(_mm_loadl_epi64(at));
+                let sum = _mm_add_ps(old, _mm_setr_ps(w[n], w[n + 1], 0.0, 0.0));
+                _mm_storel_epi64(at, _mm_castps_si128(sum));
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (n, o) in [0, 1, nx, nx + 1].into_iter().enumerate() {
+        acc[o] += w[n];
     }
 }
 
