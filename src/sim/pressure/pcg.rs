@@ -185,14 +185,21 @@ pub fn solve_pcg(
         preconditioner,
     } = settings;
     let n = pressure.len();
-    for v in [
-        &mut buffers.precon,
-        &mut buffers.residual,
-        &mut buffers.aux,
-        &mut buffers.search,
+    // The residual is written over the dense stretches only, so it starts at zero. With the
+    // multigrid preconditioner, `z` is written whole by the first V-cycle and `s` copied whole
+    // from it before either is read, and MIC(0)'s factor is not used: clearing those three
+    // (a megabyte a projection at res 200, mostly out of cache) would be wasted.
+    let mic = preconditioner == Preconditioner::Mic0;
+    for (v, clear) in [
+        (&mut buffers.residual, true),
+        (&mut buffers.precon, mic),
+        (&mut buffers.aux, mic),
+        (&mut buffers.search, mic),
     ] {
-        v.clear();
-        v.resize(n, 0.0);
+        if clear || v.len() != n {
+            v.clear();
+            v.resize(n, 0.0);
+        }
     }
     let chunks = CellChunks::new(fluid_cells, n, exec.threads());
     let b_max = chunks
