@@ -20,8 +20,8 @@
 //!
 //! [`cfl`] decides the sub-steps (from particle speed and from how fast anything closes on an
 //! obstacle), [`diagnostics`] measures every step, [`scene`] builds the set-ups, [`sweep`]
-//! scripts an obstacle drag, [`parallel`] cuts stages into jobs for any thread pool, and
-//! [`Simulation`] ties it together for headless use.
+//! scripts an obstacle drag, [`cpu`] says whether the AVX2 kernels can run, [`parallel`] cuts
+//! stages into jobs for any thread pool, and [`Simulation`] ties it together for headless use.
 //!
 //! # Accuracy
 //! - The free surface is placed inside its cell, where the particle density falls to half the
@@ -41,6 +41,7 @@
 pub mod bodies;
 pub mod boundary;
 pub mod cfl;
+pub mod cpu;
 pub mod density;
 pub mod diagnostics;
 pub mod emitter;

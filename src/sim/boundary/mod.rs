@@ -243,7 +243,7 @@ pub fn collide_particles(
     radius: f32,
     stop_at_walls: bool,
 ) -> LeakCount {
-    let skip = untouched::available();
+    let skip = super::cpu::has_avx2();
     let solids = (detect, obstacles);
     collide_particles_with(
         positions,
@@ -577,7 +577,7 @@ mod tests {
                 );
                 (p, v, count)
             };
-            let (slow, fast) = (run(false), run(untouched::available()));
+            let (slow, fast) = (run(false), run(crate::sim::cpu::has_avx2()));
             assert!(slow.2.total() > 0, "the scene has faults to count");
             assert_eq!(slow.2, fast.2);
             let bits = |x: &[Vec2]| {
@@ -587,7 +587,7 @@ mod tests {
             };
             assert_eq!(bits(&slow.0), bits(&fast.0));
             assert_eq!(bits(&slow.1), bits(&fast.1));
-            if untouched::available() {
+            if crate::sim::cpu::has_avx2() {
                 let reach = untouched::Reach {
                     motion: &motion,
                     detect: &disks,

@@ -13,19 +13,9 @@
 //! skipping it changes no result.
 
 use super::{Obstacle, SubstepMotion, Tank};
+#[cfg(doc)]
+use crate::sim::cpu::has_avx2;
 use glam::Vec2;
-
-/// Whether the eight-at-a-time test can run here (x86-64 with AVX2).
-pub(super) fn available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
 
 /// What the test compares against: the sub-step's motion, the obstacles and the tank.
 #[derive(Clone, Copy)]
@@ -43,7 +33,7 @@ pub(super) struct Reach<'a> {
 /// and, against every obstacle, with both ends of their path beyond one side of its bounding
 /// box: the particles [`super::collide_particles`] leaves alone without a count, when the user's
 /// walls are empty. `false` when unsure, when fewer than eight particles are left, or without
-/// [`available`] (the caller checks it once).
+/// AVX2 ([`crate::sim::cpu::has_avx2`]: the caller checks it once).
 pub(super) fn all_eight(positions: &[Vec2], velocities: &[Vec2], k: usize, reach: Reach) -> bool {
     let end = k + 8;
     if end > positions.len() || end > velocities.len() {
@@ -59,7 +49,7 @@ pub(super) fn all_eight(positions: &[Vec2], velocities: &[Vec2], k: usize, reach
     };
     #[cfg(target_arch = "x86_64")]
     {
-        // SAFETY: the caller checked `available()`; the slices hold eight particles each.
+        // SAFETY: the caller checked `has_avx2()`; the slices hold eight particles each.
         unsafe { all_eight_avx2(&positions[k..end], &velocities[k..end], start, reach) }
     }
     #[cfg(not(target_arch = "x86_64"))]

@@ -18,22 +18,11 @@
 
 use super::super::MacGrid;
 use super::Stencils;
+use crate::sim::cpu::has_avx2;
 use glam::Vec2;
 
 mod apic;
 pub(super) use apic::gather_apic;
-
-/// Whether the AVX2 kernels can run here.
-fn available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
 
 /// Calls `f(k, stencils)` for the longest multiple of eight particles from the start of
 /// `positions`, in order, with their stencils computed eight at a time, and returns how many
@@ -43,7 +32,7 @@ pub(super) fn for_each_stencil(
     positions: &[Vec2],
     f: impl FnMut(usize, &Stencils),
 ) -> usize {
-    if !(available() && grid.nx >= 2 && grid.ny >= 2) {
+    if !(has_avx2() && grid.nx >= 2 && grid.ny >= 2) {
         return 0;
     }
     #[cfg(target_arch = "x86_64")]
@@ -206,7 +195,7 @@ unsafe fn stencils_avx2(grid: &MacGrid, positions: &[Vec2], mut f: impl FnMut(us
 fn gathers_here(grid: &MacGrid, faces: (&[[f32; 3]], &[[f32; 3]])) -> bool {
     let cells = grid.nx * grid.ny;
     let fits = faces.0.len() >= cells && faces.1.len() >= cells && grid.nx >= 2 && grid.ny >= 2;
-    fits && available()
+    fits && has_avx2()
 }
 
 /// Gathers the longest multiple of eight particles from the start of `positions` with AVX2 and

@@ -36,18 +36,6 @@ impl Shared {
     }
 }
 
-/// Whether the AVX2 kernels can run here.
-fn avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// Which kernels run, and when they go to the executor.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Kernels {
@@ -61,7 +49,7 @@ impl Kernels {
     /// The fastest this CPU offers, parallel from [`PARALLEL_SPAN`].
     pub(super) fn best() -> Self {
         Self {
-            avx2: avx2(),
+            avx2: crate::sim::cpu::has_avx2(),
             parallel_span: PARALLEL_SPAN,
         }
     }
