@@ -55,10 +55,15 @@ impl Kernels {
     }
 }
 
+/// Whether [`for_rows`] hands `level`'s rows to the executor.
+fn parallel(level: &Level, exec: &impl Executor, kernels: Kernels) -> bool {
+    level.span_cells >= kernels.parallel_span && exec.threads() > 1
+}
+
 /// Runs `row(j)` for every row with a span, in bands of rows on `exec` when the level is big.
 fn for_rows(level: &Level, exec: &impl Executor, kernels: Kernels, row: impl Fn(usize) + Sync) {
     let ny = level.ny;
-    if level.span_cells < kernels.parallel_span || exec.threads() == 1 {
+    if !parallel(level, exec, kernels) {
         (1..ny - 1).for_each(row);
         return;
     }
@@ -93,6 +98,10 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
     let x = Shared(level.x.as_mut_ptr());
     let (b, inv, spans) = (&level.b[..], &level.inv_diag[..], &level.spans[..]);
     let fast = kernels.avx2;
+    // On one thread a row may store whole blocks of eight (its other colour's cells written
+    // back unchanged); rows on several threads store only their colour, because a neighbouring
+    // row's job reads the other colour meanwhile.
+    let whole = !parallel(level, exec, kernels);
     for_rows(level, exec, kernels, |j| {
         let [lo, hi] = spans[j].map(|v| v as usize);
         if lo >= hi {
@@ -113,6 +122,7 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
                 end: j * nx + hi,
                 // Lane `k` from the span's start is of colour `want` if `(lo + j + k) % 2 == want`.
                 offset: (lo + j + want) % 2,
+                whole,
             };
             #[cfg(target_arch = "x86_64")]
             if fast {
@@ -190,6 +200,10 @@ struct Row {
     first: usize,
     end: usize,
     offset: usize,
+    /// Whether no other thread reads this row meanwhile, so that the AVX2 kernel may store
+    /// whole blocks (the other colour's cells written back as they were) instead of masked ones:
+    /// a masked 256-bit store is microcoded on AMD's cores and made the kernel store-bound.
+    whole: bool,
 }
 
 impl Row {
@@ -215,7 +229,7 @@ impl Row {
         }
     }
 
-    /// Eight cells at a time with masked stores, then the portable loop for the rest.
+    /// Eight cells at a time, then the portable loop for the rest.
     ///
     /// # Safety
     /// As [`Row::sweep_from`], and the CPU must have AVX2.
@@ -241,15 +255,18 @@ impl Row {
             lanes(6),
             lanes(7),
         );
+        let mine = _mm256_castsi256_ps(mask);
         let mut c = self.first;
         // SAFETY: the caller's contract; a block reads `x[c − 1 ..= c + 8]`, inside the span's
         // neighbourhood because `c + 8 <= end`.
         //
         // Each block's left neighbours `x[c − 1 ..]` are loaded before the previous block's
-        // store, so no load waits on a masked store it overlaps (a store-forwarding stall that
-        // made this loop no faster than the portable one). The early load can only see a stale
-        // value in a lane of this colour, and such lanes feed only lanes the mask discards: an
-        // updated cell's neighbours are all of the other colour.
+        // store, so no load waits on a store it overlaps (a store-forwarding stall that made
+        // this loop no faster than the portable one). The early load can only see a stale value
+        // in a lane of this colour, and such lanes feed only lanes the blend or mask discards: an
+        // updated cell's neighbours are all of the other colour. A whole-block store writes the
+        // other colour's cells with the values just loaded, which nothing changes in a
+        // half-sweep.
         unsafe {
             let mut left = _mm256_setzero_ps();
             if c + 8 <= self.end {
@@ -262,10 +279,19 @@ impl Row {
                 sum = _mm256_add_ps(sum, _mm256_loadu_ps(x.add(c - nx)));
                 sum = _mm256_add_ps(sum, _mm256_loadu_ps(x.add(c + nx)));
                 let v = _mm256_mul_ps(sum, _mm256_loadu_ps(self.inv.add(c)));
+                let kept = if self.whole {
+                    _mm256_loadu_ps(x.add(c))
+                } else {
+                    v
+                };
                 if c + 16 <= self.end {
                     left = _mm256_loadu_ps(x.add(c + 7));
                 }
-                _mm256_maskstore_ps(x.add(c), mask, v);
+                if self.whole {
+                    _mm256_storeu_ps(x.add(c), _mm256_blendv_ps(kept, v, mine));
+                } else {
+                    _mm256_maskstore_ps(x.add(c), mask, v);
+                }
                 c += 8;
             }
             // Eight is even, so `c` keeps the colour phase of `first`.
