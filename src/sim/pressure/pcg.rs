@@ -241,7 +241,9 @@ pub fn solve_pcg(
     }
     match preconditioner {
         Preconditioner::Mic0 => build_preconditioner(system, fluid_cells, precon),
-        Preconditioner::Multigrid => multigrid.build(system, shape.cell_type, shape.ny),
+        Preconditioner::Multigrid => {
+            multigrid.build(system, shape.cell_type, fluid_cells, shape.ny)
+        }
     }
     let precon = &*precon;
     let mut precondition = |r: &[f32], z: &mut [f32]| -> f64 {

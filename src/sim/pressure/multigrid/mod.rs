@@ -30,7 +30,7 @@ use super::PressureSystem;
 use crate::sim::CellType;
 use crate::sim::parallel::Executor;
 use smooth::{residual, sweep};
-use transfers::{prolong, restrict, stencil};
+use transfers::{prolong, restrict};
 
 /// Pre- and post-smoothing sweeps (each a red and a black half-sweep) per level.
 const SMOOTHING: usize = 2;
@@ -66,8 +66,13 @@ struct Level {
     x: Vec<f32>,
     b: Vec<f32>,
     r: Vec<f32>,
+    /// Whether the 3×3 block around a cell holds a solid cell: where a finer cell whose parent
+    /// this is has a bent interpolation stencil. Built for coarse levels only.
+    near_solid: Vec<bool>,
+    /// Scratch for `near_solid`: the dilation along the rows.
+    along_solid: Vec<bool>,
     /// For each of `cells`, the four cells of the next coarser level it interpolates from
-    /// ([`stencil`]), found once per build instead of once per transfer.
+    /// ([`transfers::links`]), found once per build instead of once per transfer.
     links: Vec<[u32; 4]>,
 }
 
@@ -89,15 +94,88 @@ impl Level {
         }
     }
 
-    /// Builds the stencil, the fluid cell list and the row spans from `kind`.
-    fn build_stencil(&mut self) {
-        self.build_cells(None);
+    /// The finest level: the system itself (its air faces may carry ghost-fluid weights), not a
+    /// re-discretisation. Its stencil is the system's at the fluid cells, written in one pass over
+    /// the grid with the cell kinds; its fluid cells are `fluid_cells` with an equation
+    /// (`diag > 0`), in row order, found without scanning the grid.
+    fn build_fine(
+        &mut self,
+        system: &PressureSystem,
+        cell_type: &[CellType],
+        fluid_cells: &[u32],
+        ny: usize,
+    ) {
+        let nx = system.nx;
+        let n = nx * ny;
+        self.nx = nx;
+        self.ny = ny;
+        assert!(cell_type.len() == n && system.diag.len() == n && system.inv_diag.len() == n);
+        // Every cell of `kind`, `diag` and `inv_diag` is written below; `x` must be zero outside
+        // the fluid, `b` and `r` are written before they are read.
+        self.kind.resize(n, SOLID);
+        self.x.clear();
+        self.x.resize(n, 0.0);
+        for v in [&mut self.b, &mut self.r] {
+            v.resize(n, 0.0);
+        }
+        // `CellType` is `Fluid, Air, Solid` as 0, 1, 2, so its flag is one shifted by it; a
+        // fluid cell without an equation (walled in) counts as solid.
+        const _: () = assert!(
+            CellType::Fluid as u8 == 0 && CellType::Air as u8 == 1 && CellType::Solid as u8 == 2
+        );
+        // The stencil is kept at the fluid cells only, whatever the system holds elsewhere.
+        self.diag.resize(n, 0.0);
+        self.inv_diag.resize(n, 0.0);
+        let given = cell_type
+            .iter()
+            .zip(system.diag.iter().zip(&system.inv_diag));
+        let level = self
+            .kind
+            .iter_mut()
+            .zip(self.diag.iter_mut().zip(&mut self.inv_diag));
+        for ((k, (diag, inv)), (&t, (&d, &i))) in level.zip(given) {
+            let flag = 1u8 << (t as u8 & 3).min(2);
+            let fluid = flag == FLUID && d > 0.0;
+            *k = if flag == FLUID && !fluid { SOLID } else { flag };
+            *diag = if fluid { d } else { 0.0 };
+            *inv = if fluid { i } else { 0.0 };
+        }
+        self.cells.clear();
+        self.spans.clear();
+        self.spans.resize(ny, [0, 0]);
+        self.span_cells = 0;
+        let (mut row, mut row_end) = (0, nx);
+        for &c in fluid_cells {
+            let c = c as usize;
+            if c >= n || self.kind[c] != FLUID {
+                continue;
+            }
+            while c >= row_end {
+                row += 1;
+                row_end += nx;
+            }
+            let (i, j) = (c - row * nx, row);
+            // The level's ring stays solid (stencils need no bounds checks).
+            if i == 0 || j == 0 || i + 1 >= nx || j + 1 >= ny {
+                self.kind[c] = SOLID;
+                self.diag[c] = 0.0;
+                self.inv_diag[c] = 0.0;
+                continue;
+            }
+            self.cells.push(c as u32);
+            let span = &mut self.spans[j];
+            if span[0] == span[1] {
+                *span = [i as u32, i as u32 + 1];
+            } else {
+                span[1] = i as u32 + 1;
+            }
+        }
+        self.span_cells = self.spans.iter().map(|&[lo, hi]| (hi - lo) as usize).sum();
     }
 
-    /// The fluid cell list and the row spans from `kind`, with the stencil counted from the
-    /// open neighbours, or copied from `given` (`diag`, `1 / diag`, non-zero at every fluid
-    /// cell).
-    fn build_cells(&mut self, given: Option<(&[f32], &[f32])>) {
+    /// Builds the stencil (counted from the open neighbours), the fluid cell list and the row
+    /// spans from `kind`.
+    fn build_stencil(&mut self) {
         // `1 / n` for the neighbour counts a re-discretised level can have: the quotients the
         // division would give, without its latency in the loop.
         const INV: [f32; 5] = [0.0, 1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0];
@@ -114,21 +192,16 @@ impl Level {
                 if self.kind[c] != FLUID {
                     continue;
                 }
-                if let Some((diag, inv)) = given {
-                    self.diag[c] = diag[c];
-                    self.inv_diag[c] = inv[c];
-                } else {
-                    let k = &self.kind;
-                    let open = |k: u8| (k != SOLID) as usize;
-                    let count = open(k[c - 1]) + open(k[c + 1]) + open(k[c - nx]) + open(k[c + nx]);
-                    if count == 0 {
-                        // Walled in on all sides: no equation.
-                        self.kind[c] = SOLID;
-                        continue;
-                    }
-                    self.diag[c] = count as f32;
-                    self.inv_diag[c] = INV[count];
+                let k = &self.kind;
+                let open = |k: u8| (k != SOLID) as usize;
+                let count = open(k[c - 1]) + open(k[c + 1]) + open(k[c - nx]) + open(k[c + nx]);
+                if count == 0 {
+                    // Walled in on all sides: no equation.
+                    self.kind[c] = SOLID;
+                    continue;
                 }
+                self.diag[c] = count as f32;
+                self.inv_diag[c] = INV[count];
                 self.cells.push(c as u32);
                 if lo == hi {
                     lo = i;
@@ -137,6 +210,20 @@ impl Level {
             }
             self.spans[j] = [lo as u32, hi as u32];
             self.span_cells += hi - lo;
+        }
+        // A dilation of the solid cells by one, along the rows and then across them (the ring
+        // is solid, so the first and last cells and rows need no neighbours).
+        let n = nx * self.ny;
+        let (kind, along) = (&self.kind, &mut self.along_solid);
+        along.clear();
+        along.resize(n, true);
+        for c in 1..n - 1 {
+            along[c] = (kind[c - 1] | kind[c] | kind[c + 1]) & SOLID != 0;
+        }
+        self.near_solid.clear();
+        self.near_solid.resize(n, true);
+        for c in nx..n - nx {
+            self.near_solid[c] = along[c - nx] | along[c] | along[c + nx];
         }
     }
 }
@@ -156,8 +243,16 @@ fn parent(i: usize) -> usize {
 
 impl Multigrid {
     /// Builds the levels for the system of the fine grid (`cell_type` with `system`'s stencil).
-    pub fn build(&mut self, system: &PressureSystem, cell_type: &[CellType], ny: usize) {
-        let nx = system.nx;
+    ///
+    /// `fluid_cells` are the grid's fluid cells in index order (those with an equation are
+    /// the finest level's).
+    pub fn build(
+        &mut self,
+        system: &PressureSystem,
+        cell_type: &[CellType],
+        fluid_cells: &[u32],
+        ny: usize,
+    ) {
         assert_eq!(
             system.inv_diag.len(),
             system.diag.len(),
@@ -166,20 +261,7 @@ impl Multigrid {
         if self.levels.is_empty() {
             self.levels.push(Level::default());
         }
-        {
-            let fine = &mut self.levels[0];
-            fine.resize(nx, ny);
-            for (k, (&t, &d)) in fine.kind.iter_mut().zip(cell_type.iter().zip(&system.diag)) {
-                *k = match t {
-                    CellType::Fluid if d > 0.0 => FLUID,
-                    CellType::Air => AIR,
-                    _ => SOLID,
-                };
-            }
-            // The finest level is the system itself (its air faces may carry ghost-fluid
-            // weights), not a re-discretisation; its fluid cells all have `diag > 0`.
-            fine.build_cells(Some((&system.diag, &system.inv_diag)));
-        }
+        self.levels[0].build_fine(system, cell_type, fluid_cells, ny);
         let mut used = 1;
         loop {
             let (fnx, fny, fluid) = {
@@ -229,18 +311,7 @@ impl Multigrid {
                 }
             }
             coarse.build_stencil();
-            let fine = &mut done[used - 1];
-            fine.links.clear();
-            // Row order, as `cells` was built.
-            for j in 1..fny - 1 {
-                let [lo, hi] = fine.spans[j].map(|v| v as usize);
-                for i in lo..hi {
-                    if fine.kind[i + j * fnx] == FLUID {
-                        fine.links.push(stencil(i, j, coarse).map(|k| k as u32));
-                    }
-                }
-            }
-            debug_assert_eq!(fine.links.len(), fine.cells.len());
+            transfers::links(&mut done[used - 1], coarse);
             used += 1;
         }
         self.used = used;
@@ -302,6 +373,13 @@ impl Multigrid {
 pub(in crate::sim::pressure) mod tests_support {
     use super::*;
 
+    /// The cells with an equation, in index order.
+    pub(in crate::sim::pressure) fn fluid_of(system: &PressureSystem) -> Vec<u32> {
+        (0..system.diag.len() as u32)
+            .filter(|&c| system.diag[c as usize] > 0.0)
+            .collect()
+    }
+
     /// A `w × h` block of fluid with air above, in a grid with a solid ring.
     pub(in crate::sim::pressure) fn pool(
         nx: usize,
@@ -342,7 +420,7 @@ pub(in crate::sim::pressure) mod tests_support {
 
 #[cfg(test)]
 mod tests {
-    use super::tests_support::pool;
+    use super::tests_support::{fluid_of, pool};
     use super::*;
     use crate::sim::parallel::{ScopedThreads, Serial};
 
@@ -351,7 +429,7 @@ mod tests {
         let (nx, ny) = (75, 59);
         let (system, types) = pool(nx, ny, 40);
         let mut mg = Multigrid::default();
-        mg.build(&system, &types, ny);
+        mg.build(&system, &types, &fluid_of(&system), ny);
         assert!(mg.depth() >= 3, "only {} levels", mg.depth());
         let vec_of = |seed: usize| -> Vec<f32> {
             (0..nx * ny)
@@ -386,7 +464,7 @@ mod tests {
         for (nx, ny) in [(34, 26), (130, 98), (258, 194)] {
             let (system, types) = pool(nx, ny, ny * 2 / 3);
             let mut mg = Multigrid::default();
-            mg.build(&system, &types, ny);
+            mg.build(&system, &types, &fluid_of(&system), ny);
             let cells: Vec<usize> = (0..nx * ny).filter(|&c| system.diag[c] > 0.0).collect();
             let b: Vec<f32> = (0..nx * ny)
                 .map(|c| if system.diag[c] > 0.0 { 1.0 } else { 0.0 })
@@ -443,7 +521,7 @@ mod tests {
         let mut out = Vec::new();
         for threaded in [false, true] {
             let mut mg = Multigrid::default();
-            mg.build(&system, &types, ny);
+            mg.build(&system, &types, &fluid_of(&system), ny);
             let mut x = vec![0.0; nx * ny];
             if threaded {
                 mg.apply(&b, &mut x, &ScopedThreads);

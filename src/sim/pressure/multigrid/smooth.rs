@@ -373,7 +373,12 @@ mod tests {
             }
         }
         let mut mg = Multigrid::default();
-        mg.build(&system, &types, ny);
+        mg.build(
+            &system,
+            &types,
+            &super::super::tests_support::fluid_of(&system),
+            ny,
+        );
         let mut level = mg.levels.swap_remove(0);
         for &c in &level.cells {
             let c = c as usize;

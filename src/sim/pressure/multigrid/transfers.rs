@@ -22,7 +22,7 @@ fn side(i: usize) -> (usize, usize) {
 /// rather than pulled to zero there, which would act like a free surface. Air neighbours keep
 /// their weight (pressure zero).
 #[inline(always)]
-pub(super) fn stencil(i: usize, j: usize, coarse: &Level) -> [usize; 4] {
+fn stencil(i: usize, j: usize, coarse: &Level) -> [usize; 4] {
     let cnx = coarse.nx;
     let ((pi, si), (pj, sj)) = (side(i), side(j));
     let solid = |ci: usize, cj: usize| coarse.kind[ci + cj * cnx] == SOLID;
@@ -33,6 +33,37 @@ pub(super) fn stencil(i: usize, j: usize, coarse: &Level) -> [usize; 4] {
 }
 
 const WEIGHTS: [f32; 4] = [0.5625, 0.1875, 0.1875, 0.0625];
+
+/// Finds, for each of `fine`'s fluid cells in order, the four coarse cells it interpolates from
+/// ([`stencil`]).
+///
+/// Away from solids the stencil follows from the cell's coordinates alone; only a cell whose
+/// parent is next to a solid coarse cell (`near_solid`) looks at the coarse cell kinds.
+pub(super) fn links(fine: &mut Level, coarse: &Level) {
+    let (nx, cnx) = (fine.nx, coarse.nx);
+    assert_eq!(coarse.near_solid.len(), coarse.nx * coarse.ny);
+    let (mut j, mut row_start, mut row_end) = (0, 0, nx);
+    let (mut pj, mut sj) = side(0);
+    fine.links.clear();
+    fine.links.reserve(fine.cells.len());
+    for &c in &fine.cells {
+        let c = c as usize;
+        if c >= row_end {
+            j = c / nx;
+            row_start = j * nx;
+            row_end = row_start + nx;
+            (pj, sj) = side(j);
+        }
+        let i = c - row_start;
+        let (pi, si) = side(i);
+        let at = if coarse.near_solid[pi + pj * cnx] {
+            stencil(i, j, coarse)
+        } else {
+            [pi + pj * cnx, si + pj * cnx, pi + sj * cnx, si + sj * cnx]
+        };
+        fine.links.push(at.map(|k| k as u32));
+    }
+}
 
 /// `b_coarse ← Pᵀ·r_fine` over the coarse fluid cells.
 pub(super) fn restrict(fine: &Level, coarse: &mut Level) {
