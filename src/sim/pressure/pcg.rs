@@ -112,7 +112,8 @@ impl CellChunks {
 }
 
 /// `x · y` in f64, in four interleaved partial sums.
-fn dot(x: &[f32], y: &[f32]) -> f64 {
+#[inline(always)]
+fn dot_body(x: &[f32], y: &[f32]) -> f64 {
     let mut lanes = [0.0f64; 4];
     let (xs, ys) = (x.chunks_exact(4), y.chunks_exact(4));
     let (xr, yr) = (xs.remainder(), ys.remainder());
@@ -125,6 +126,67 @@ fn dot(x: &[f32], y: &[f32]) -> f64 {
         lanes[l] += *a as f64 * *b as f64;
     }
     (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+}
+
+/// `p += α·s` and `r −= α·z`, returning the new `max|r|`.
+#[inline(always)]
+fn step_solution_body(p: &mut [f32], r: &mut [f32], s: &[f32], z: &[f32], alpha: f32) -> f32 {
+    for (p, s) in p.iter_mut().zip(s) {
+        *p += alpha * s;
+    }
+    let mut m = 0.0f32;
+    for (r, z) in r.iter_mut().zip(z) {
+        *r -= alpha * z;
+        m = m.max(r.abs());
+    }
+    m
+}
+
+/// `s ← z + β·s`.
+#[inline(always)]
+fn step_search_body(s: &mut [f32], z: &[f32], beta: f32) {
+    for (s, z) in s.iter_mut().zip(z) {
+        *s = z + beta * *s;
+    }
+}
+
+/// Each vector kernel twice: as written (baseline x86-64, four floats a register) and compiled
+/// for AVX2 (eight), chosen at run time. The compiler vectorises both from the same loop and no
+/// fused multiply-add is enabled, so both give the same bits; only the width differs.
+macro_rules! avx2_twins {
+    ($($(#[$doc:meta])* fn $name:ident / $avx2:ident = $body:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)?;)*) => {$(
+        $(#[$doc])*
+        fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if crate::sim::cpu::has_avx2() {
+                // SAFETY: the CPU has AVX2.
+                return unsafe { $avx2($($arg),*) };
+            }
+            $body($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn $avx2($($arg: $ty),*) $(-> $ret)? {
+            $body($($arg),*)
+        }
+    )*};
+}
+
+avx2_twins! {
+    /// [`residual_dense_body`], eight wide where the CPU can.
+    fn residual_dense / residual_dense_avx2 =
+        residual_dense_body(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: usize) -> f32;
+    /// [`apply_dense_body`], eight wide where the CPU can.
+    fn apply_dense / apply_dense_avx2 =
+        apply_dense_body(system: &PressureSystem, s: &[f32], z: &mut [f32], lo: usize) -> f64;
+    /// [`dot_body`], eight wide where the CPU can.
+    fn dot / dot_avx2 = dot_body(x: &[f32], y: &[f32]) -> f64;
+    /// [`step_solution_body`], eight wide where the CPU can.
+    fn step_solution / step_solution_avx2 =
+        step_solution_body(p: &mut [f32], r: &mut [f32], s: &[f32], z: &[f32], alpha: f32) -> f32;
+    /// [`step_search_body`], eight wide where the CPU can.
+    fn step_search / step_search_avx2 = step_search_body(s: &mut [f32], z: &[f32], beta: f32);
 }
 
 const TUNING: f32 = 0.97;
@@ -281,15 +343,7 @@ pub fn solve_pcg(
                 .map(|(((p, r), max), (&at, (lo, hi)))| {
                     Box::new(move || {
                         let (p, r) = (&mut p[lo - at..hi - at], &mut r[lo - at..hi - at]);
-                        for (p, s) in p.iter_mut().zip(&s[lo..hi]) {
-                            *p += alpha * s;
-                        }
-                        let mut m = 0.0f32;
-                        for (r, z) in r.iter_mut().zip(&z[lo..hi]) {
-                            *r -= alpha * z;
-                            m = m.max(r.abs());
-                        }
-                        *max = m;
+                        *max = step_solution(p, r, &s[lo..hi], &z[lo..hi], alpha);
                     }) as Job
                 })
                 .collect();
@@ -302,11 +356,7 @@ pub fn solve_pcg(
         let sigma_new = precondition(r, z);
         let beta = (sigma_new / sigma) as f32;
         let z = &*z;
-        chunks.map_stretches(exec, s, |s, lo| {
-            for (s, z) in s.iter_mut().zip(&z[lo..]) {
-                *s = z + beta * *s;
-            }
-        });
+        chunks.map_stretches(exec, s, |s, lo| step_search(s, &z[lo..], beta));
         sigma = sigma_new;
     }
     PcgOutcome {
@@ -317,7 +367,8 @@ pub fn solve_pcg(
 
 /// `r ← b − A·p` over the stretch starting at grid index `lo` (zero where the diagonal is),
 /// returning `max|r|`: the arithmetic of `b − `[`PressureSystem::apply`], in its order.
-fn residual_dense(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: usize) -> f32 {
+#[inline(always)]
+fn residual_dense_body(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: usize) -> f32 {
     let (n, nx) = (r.len(), system.nx);
     if n == 0 {
         return 0.0;
@@ -338,7 +389,8 @@ fn residual_dense(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: usize) 
 /// `z ← A·s` over the stretch starting at grid index `lo` (zero where the diagonal is), returning
 /// `s · z`. Written over shifted slices so that it vectorises; the arithmetic is
 /// [`PressureSystem::apply`]'s, in its order.
-fn apply_dense(system: &PressureSystem, s: &[f32], z: &mut [f32], lo: usize) -> f64 {
+#[inline(always)]
+fn apply_dense_body(system: &PressureSystem, s: &[f32], z: &mut [f32], lo: usize) -> f64 {
     let (n, nx) = (z.len(), system.nx);
     if n == 0 {
         return 0.0;
@@ -351,7 +403,7 @@ fn apply_dense(system: &PressureSystem, s: &[f32], z: &mut [f32], lo: usize) -> 
         let q = diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]);
         z[k] = if diag[k] != 0.0 { q } else { 0.0 };
     }
-    dot(centre, z)
+    dot_body(centre, z)
 }
 
 /// MIC(0) factor: `precon[c] = 1/√e_c`, zero outside the fluid.
