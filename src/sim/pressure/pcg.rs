@@ -308,18 +308,19 @@ pub fn solve_pcg(
         }
     }
     let precon = &*precon;
-    let mut precondition = |r: &[f32], z: &mut [f32]| -> f64 {
-        match preconditioner {
-            Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, z),
+    // z ← M⁻¹·r, returning z·r. MIC(0) writes `z` into `aux`; the V-cycle leaves it in the
+    // multigrid's finest level, read from there (`M⁻¹·r` is not copied out, nor `r` in).
+    let precondition =
+        |r: &mut Vec<f32>, aux: &mut [f32], multigrid: &mut Multigrid| match preconditioner {
+            Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, aux),
             Preconditioner::Multigrid => {
-                multigrid.apply(r, z, exec);
-                chunks.dot(exec, z, r)
+                multigrid.apply_in_place(r, exec);
+                chunks.dot(exec, multigrid.solution(), r)
             }
-        }
-    };
-    let mut sigma = precondition(r, z);
+        };
+    let mut sigma = precondition(r, z, multigrid);
     // Both are zero outside the fluid.
-    s.copy_from_slice(z);
+    s.copy_from_slice(z_of(preconditioner, z, multigrid));
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
@@ -331,7 +332,7 @@ pub fn solve_pcg(
             break;
         }
         let alpha = (sigma / sz) as f32;
-        // p += α·s and r −= α·z, fused with max|r|.
+        // p += α·s and r −= α·(A·s), fused with max|r|.
         let mut maxima = [0.0f32; CHUNKS];
         {
             let (s, z) = (&*s, &*z);
@@ -353,15 +354,23 @@ pub fn solve_pcg(
         if r_max <= goal {
             break;
         }
-        let sigma_new = precondition(r, z);
+        let sigma_new = precondition(r, z, multigrid);
         let beta = (sigma_new / sigma) as f32;
-        let z = &*z;
+        let z = z_of(preconditioner, z, multigrid);
         chunks.map_stretches(exec, s, |s, lo| step_search(s, &z[lo..], beta));
         sigma = sigma_new;
     }
     PcgOutcome {
         iterations,
         residual: r_max / b_max,
+    }
+}
+
+/// Where [`solve_pcg`]'s preconditioner leaves `M⁻¹·r`: in `aux` (MIC(0)) or in the multigrid.
+fn z_of<'a>(preconditioner: Preconditioner, aux: &'a [f32], multigrid: &'a Multigrid) -> &'a [f32] {
+    match preconditioner {
+        Preconditioner::Mic0 => aux,
+        Preconditioner::Multigrid => multigrid.solution(),
     }
 }
 

@@ -324,11 +324,27 @@ impl Multigrid {
 
     /// `z ← M⁻¹·r`: one V-cycle from zero. `r` and `z` are fine-grid vectors, zero outside the
     /// fluid.
+    #[cfg(test)]
     pub fn apply(&mut self, r: &[f32], z: &mut [f32], exec: &impl Executor) {
         let fine = &mut self.levels[0];
         fine.b.copy_from_slice(r);
         self.cycle(0, exec);
         z.copy_from_slice(&self.levels[0].x);
+    }
+
+    /// One V-cycle from zero for the fine-grid vector `r` (zero outside the fluid), which the
+    /// cycle borrows as its right-hand side and hands back unchanged; `M⁻¹·r` is then
+    /// [`Multigrid::solution`].
+    pub fn apply_in_place(&mut self, r: &mut Vec<f32>, exec: &impl Executor) {
+        assert_eq!(r.len(), self.levels[0].x.len(), "r is a fine-grid vector");
+        std::mem::swap(&mut self.levels[0].b, r);
+        self.cycle(0, exec);
+        std::mem::swap(&mut self.levels[0].b, r);
+    }
+
+    /// The last V-cycle's result on the fine grid (zero outside the fluid).
+    pub fn solution(&self) -> &[f32] {
+        &self.levels[0].x
     }
 
     fn cycle(&mut self, l: usize, exec: &impl Executor) {
