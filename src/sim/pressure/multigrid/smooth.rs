@@ -4,8 +4,12 @@
 //! through a list of cell indices: the loads are contiguous, so where the CPU has AVX2 eight
 //! cells go through one register (the binary targets baseline x86-64, so the kernel is chosen at
 //! run time, as the transfers' kernels are). Cells of the span that are not fluid have
-//! `inv_diag = 0` and `b = 0`, so the update leaves them at zero; a half-sweep writes only cells
-//! of its colour (masked stores), so it never touches a cell another row's job reads.
+//! `inv_diag = 0` and `b = 0`, so the update leaves them at zero. A half-sweep changes only cells
+//! of its colour: on one thread it stores whole blocks of eight, the other colour's cells
+//! written back as they were loaded; when rows run on several threads it stores only its colour
+//! (masked stores), so it never writes a cell another row's job reads. The masked 256-bit store
+//! is microcoded on AMD's cores: with it the smoother was store-bound, and whole-block stores cut
+//! the res-200 tank's `project` stage by about 1.5 ms a step (of 11.7).
 //!
 //! Both kernels perform the same operations in the same order as the portable loops and use no
 //! fused multiply-add, so results are bit-identical on any CPU and any number of threads. A
