@@ -18,6 +18,7 @@
 
 use super::PressureSystem;
 use super::multigrid::Multigrid;
+use crate::sim::cpu::avx2_twins;
 use crate::sim::parallel::{CHUNKS, Executor, Job, Serial, chunk_bounds, split_at_bounds};
 use crate::sim::{CellType, Preconditioner};
 
@@ -148,29 +149,6 @@ fn step_search_body(s: &mut [f32], z: &[f32], beta: f32) {
     for (s, z) in s.iter_mut().zip(z) {
         *s = z + beta * *s;
     }
-}
-
-/// Each vector kernel twice: as written (baseline x86-64, four floats a register) and compiled
-/// for AVX2 (eight), chosen at run time. The compiler vectorises both from the same loop and no
-/// fused multiply-add is enabled, so both give the same bits; only the width differs.
-macro_rules! avx2_twins {
-    ($($(#[$doc:meta])* fn $name:ident / $avx2:ident = $body:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)?;)*) => {$(
-        $(#[$doc])*
-        fn $name($($arg: $ty),*) $(-> $ret)? {
-            #[cfg(target_arch = "x86_64")]
-            if crate::sim::cpu::has_avx2() {
-                // SAFETY: the CPU has AVX2.
-                return unsafe { $avx2($($arg),*) };
-            }
-            $body($($arg),*)
-        }
-
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
-        fn $avx2($($arg: $ty),*) $(-> $ret)? {
-            $body($($arg),*)
-        }
-    )*};
 }
 
 avx2_twins! {

@@ -17,6 +17,7 @@ mod to_particles;
 
 pub use to_particles::grid_to_particles;
 
+use super::cpu::avx2_twins;
 use super::parallel::{CHUNKS, Executor, Job, chunk_bounds};
 use super::{CellType, MacGrid, Transfer};
 use glam::{Mat2, Vec2};
@@ -104,31 +105,7 @@ pub fn particles_to_grid(
         exec.run(jobs);
     }
     buffers.density_ready = true;
-    grid.u.fill(0.0);
-    grid.v.fill(0.0);
-    grid.u_weight.fill(0.0);
-    grid.v_weight.fill(0.0);
-    for acc in &buffers.chunks {
-        let at = acc.row0 * grid.nx;
-        let n = acc.u.len();
-        for (k, (su, sv)) in acc.u.iter().zip(&acc.v).enumerate() {
-            grid.u[at + k] += su[0];
-            grid.u_weight[at + k] += su[1];
-            grid.v[at + k] += sv[0];
-            grid.v_weight[at + k] += sv[1];
-        }
-        debug_assert!(at + n <= grid.len());
-    }
-    for (u, &w) in grid.u.iter_mut().zip(&grid.u_weight) {
-        if w > 0.0 {
-            *u /= w;
-        }
-    }
-    for (v, &w) in grid.v.iter_mut().zip(&grid.v_weight) {
-        if w > 0.0 {
-            *v /= w;
-        }
-    }
+    merge_velocities(grid, &buffers.chunks);
     // FLIP's reference is the splatted field *before* the walls act, so the change a wall or a
     // moving obstacle imposes on a face reaches the particles like the pressure's does.
     grid.u_prev.copy_from_slice(&grid.u);
@@ -145,6 +122,47 @@ pub fn particles_to_grid(
         }
     }
     collect_fluid_cells(grid);
+}
+
+/// The chunks' face sums, added into the grid in chunk order and divided by their weights.
+#[inline(always)]
+fn merge_velocities_body(grid: &mut MacGrid, chunks: &[ChunkSplat]) {
+    grid.u.fill(0.0);
+    grid.v.fill(0.0);
+    grid.u_weight.fill(0.0);
+    grid.v_weight.fill(0.0);
+    for acc in chunks {
+        let at = acc.row0 * grid.nx;
+        let n = acc.u.len();
+        assert!(acc.v.len() == n && at + n <= grid.u.len() && at + n <= grid.v.len());
+        let (u, uw) = (&mut grid.u[at..at + n], &mut grid.u_weight[at..at + n]);
+        for ((u, w), s) in u.iter_mut().zip(uw.iter_mut()).zip(&acc.u) {
+            *u += s[0];
+            *w += s[1];
+        }
+        let (v, vw) = (&mut grid.v[at..at + n], &mut grid.v_weight[at..at + n]);
+        for ((v, w), s) in v.iter_mut().zip(vw.iter_mut()).zip(&acc.v) {
+            *v += s[0];
+            *w += s[1];
+        }
+    }
+    for (u, &w) in grid.u.iter_mut().zip(&grid.u_weight) {
+        if w > 0.0 {
+            *u /= w;
+        }
+    }
+    for (v, &w) in grid.v.iter_mut().zip(&grid.v_weight) {
+        if w > 0.0 {
+            *v /= w;
+        }
+    }
+}
+
+avx2_twins! {
+    /// [`merge_velocities_body`], eight wide where the CPU can (it runs on one thread, after
+    /// the chunks' splats).
+    fn merge_velocities / merge_velocities_avx2 =
+        merge_velocities_body(grid: &mut MacGrid, chunks: &[ChunkSplat]);
 }
 
 /// Bilinear weights of `f` (grid coordinates, already shifted to the lattice) on its four
