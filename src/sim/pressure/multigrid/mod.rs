@@ -154,6 +154,9 @@ impl Level {
                 row += 1;
                 row_end += nx;
             }
+            // In index order, as the grid collects them (a cell behind the current row would
+            // otherwise be lost).
+            assert!(c >= row * nx, "fluid cells out of index order at {c}");
             let (i, j) = (c - row * nx, row);
             // The level's ring stays solid (stencils need no bounds checks).
             if i == 0 || j == 0 || i + 1 >= nx || j + 1 >= ny {
