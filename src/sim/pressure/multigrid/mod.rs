@@ -143,7 +143,6 @@ impl Level {
         self.cells.clear();
         self.spans.clear();
         self.spans.resize(ny, [0, 0]);
-        self.span_cells = 0;
         let (mut row, mut row_end) = (0, nx);
         for &c in fluid_cells {
             let c = c as usize;
