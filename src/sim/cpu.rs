@@ -4,7 +4,7 @@
 //! that use AVX2 (the multigrid smoother, the transfers, the collision pre-test) are compiled
 //! with `#[target_feature(enable = "avx2")]` and chosen at run time through [`has_avx2`], and
 //! plain loops the compiler vectorises (the CG vector loops, the splat's merge) get an AVX2 twin
-//! through [`avx2_twins!`]. Each is bit-identical to its portable loop, so which CPU ran a step
+//! through `avx2_twins!`. Each is bit-identical to its portable loop, so which CPU ran a step
 //! never changes its result.
 
 /// Whether the AVX2 kernels can run here (x86-64 with AVX2; `std` caches the answer).
