@@ -14,6 +14,7 @@
 //!
 //! Only fluid cells are visited ([`MacGrid::fluid_cells`]): air and solid cells cost nothing.
 
+mod assembly;
 pub mod multigrid;
 pub mod pcg;
 pub mod sor;
@@ -141,24 +142,23 @@ pub fn project(
         }
     }
     let sub_cell = params.sub_cell_surface;
-    // The colour lists serve only SOR's red-black sweeps.
-    let colours = params.solver == PressureSolver::Sor;
-    let types = &grid.cell_type;
-    let weight = |c: usize, n: usize| match types[n] {
-        CellType::Solid => 0.0,
-        CellType::Air if sub_cell => 1.0 / surface_fraction(grid, c, n),
-        _ => 1.0,
+    let fields = assembly::Fields {
+        types: &grid.cell_type,
+        density: &grid.density,
+        u: &grid.u,
+        v: &grid.v,
+        nx,
+        rest_density: grid.rest_density,
+        drift,
     };
-    for &c in &grid.fluid_cells {
-        let c = c as usize;
-        let diag = weight(c, c - 1) + weight(c, c + 1) + weight(c, c - nx) + weight(c, c + nx);
-        if diag == 0.0 {
-            continue; // walled in: no equation (diag, inv_diag and rhs stay zero)
-        }
-        system.diag[c] = diag;
-        system.rhs[c] = drift_target(grid, c, drift) - grid.divergence(c);
-        system.inv_diag[c] = 1.0 / diag;
-        if colours {
+    assembly::assemble(system, &fields, &grid.fluid_cells, sub_cell);
+    // The colour lists serve only SOR's red-black sweeps.
+    if params.solver == PressureSolver::Sor {
+        for &c in &grid.fluid_cells {
+            if system.diag[c as usize] == 0.0 {
+                continue;
+            }
+            let c = c as usize;
             if (c % nx + c / nx).is_multiple_of(2) {
                 system.red.push(c as u32)
             } else {

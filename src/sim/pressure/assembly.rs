@@ -1,0 +1,293 @@
+//! Assembling the pressure system: one row of the Poisson equation per fluid cell.
+//!
+//! For fluid cell `c` the diagonal is the sum of its four neighbours' weights (0 through a solid
+//! face, 1 to a fluid cell, 1 to air with the surface at the air cell's centre, `1/θ` with the
+//! sub-cell surface: the ghost-fluid weight of Gibou et al. 2002), and the right-hand side is the
+//! drift target minus the velocity divergence (Bridson, *Fluid Simulation for Computer
+//! Graphics*, ch. 5).
+//!
+//! The fluid cells come in index order, so they fall into runs of consecutive cells (a row's
+//! water between two walls is one run). Each run is assembled densely, every cell with the same
+//! branch-free arithmetic, which lets the loop run eight cells wide; it is compiled twice, as
+//! written and for AVX2, and chosen at run time (`avx2_twins!` in `sim::cpu`). Per cell these
+//! are the operations of the cell-by-cell form, in the same order and without fused
+//! multiply-adds, so the result is the same to the bit (a test compares both). A perf profile of
+//! the cell-by-cell loop put it at 11 ns a fluid cell, most of it branches on neighbour types.
+
+use super::{DRIFT_DEAD_BAND, MIN_SURFACE_FRACTION, PressureSystem};
+use crate::sim::CellType;
+use crate::sim::cpu::avx2_twins;
+
+/// What the assembly reads for every cell: the grid's fields and the projection's constants.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Fields<'a> {
+    pub types: &'a [CellType],
+    pub density: &'a [f32],
+    pub u: &'a [f32],
+    pub v: &'a [f32],
+    pub nx: usize,
+    pub rest_density: f32,
+    /// Drift compensation's stiffness times `h/dt` (0 when it is off).
+    pub drift: f32,
+}
+
+/// Writes the diagonal, its inverse and the right-hand side of every cell in `fluid_cells`
+/// (sorted by index, no cell on the grid's border) into `system`, whose vectors must be zero
+/// there. A cell walled in on every side keeps zeros (no equation).
+pub(super) fn assemble(
+    system: &mut PressureSystem,
+    fields: &Fields,
+    fluid_cells: &[u32],
+    sub_cell: bool,
+) {
+    // With no rest density the surface fraction is 1, whose weight `1/1` the cell-centre
+    // surface gives too.
+    let sub_cell = sub_cell && fields.rest_density > 0.0;
+    let mut k = 0;
+    while k < fluid_cells.len() {
+        let lo = fluid_cells[k] as usize;
+        let mut len = 1;
+        while k + len < fluid_cells.len() && fluid_cells[k + len] as usize == lo + len {
+            len += 1;
+        }
+        k += len;
+        let run = lo..lo + len;
+        let out = (
+            &mut system.diag[run.clone()],
+            &mut system.inv_diag[run.clone()],
+            &mut system.rhs[run],
+        );
+        if sub_cell {
+            assemble_sub_cell(out.0, out.1, out.2, fields, lo);
+        } else {
+            assemble_cell_centre(out.0, out.1, out.2, fields, lo);
+        }
+    }
+}
+
+avx2_twins! {
+    /// [`run_body`] with the surface at the air cell's centre, eight wide where the CPU can.
+    fn assemble_cell_centre / assemble_cell_centre_avx2 = run_cell_centre(
+        diag: &mut [f32], inv_diag: &mut [f32], rhs: &mut [f32], fields: &Fields, lo: usize
+    );
+    /// [`run_body`] with the sub-cell surface, eight wide where the CPU can.
+    fn assemble_sub_cell / assemble_sub_cell_avx2 = run_sub_cell(
+        diag: &mut [f32], inv_diag: &mut [f32], rhs: &mut [f32], fields: &Fields, lo: usize
+    );
+}
+
+#[inline(always)]
+fn run_cell_centre(
+    diag: &mut [f32],
+    inv_diag: &mut [f32],
+    rhs: &mut [f32],
+    fields: &Fields,
+    lo: usize,
+) {
+    run_body::<false>(diag, inv_diag, rhs, fields, lo);
+}
+
+#[inline(always)]
+fn run_sub_cell(
+    diag: &mut [f32],
+    inv_diag: &mut [f32],
+    rhs: &mut [f32],
+    fields: &Fields,
+    lo: usize,
+) {
+    run_body::<true>(diag, inv_diag, rhs, fields, lo);
+}
+
+/// One run of consecutive fluid cells starting at cell `lo`, one entry per cell in each output.
+#[inline(always)]
+fn run_body<const SUB_CELL: bool>(
+    diag: &mut [f32],
+    inv_diag: &mut [f32],
+    rhs: &mut [f32],
+    f: &Fields,
+    lo: usize,
+) {
+    let n = diag.len();
+    let (hi, nx) = (lo + n, f.nx);
+    let (inv_diag, rhs) = (&mut inv_diag[..n], &mut rhs[..n]);
+    let t = |from: usize| &f.types[from..from + n];
+    let d = |from: usize| &f.density[from..from + n];
+    let (tl, tr, td, tu) = (t(lo - 1), t(lo + 1), t(lo - nx), t(lo + nx));
+    let (dc, dl, dr, dd, du) = (d(lo), d(lo - 1), d(lo + 1), d(lo - nx), d(lo + nx));
+    let (u0, u1, v0, v1) = (
+        &f.u[lo..hi],
+        &f.u[lo + 1..hi + 1],
+        &f.v[lo..hi],
+        &f.v[lo + nx..hi + nx],
+    );
+    let rest = f.rest_density;
+    for k in 0..n {
+        // `surface_fraction`'s arithmetic, computed whether or not the neighbour is air.
+        let fa = dc[k] / rest;
+        let weight = |t: CellType, dn: f32| {
+            if t == CellType::Solid {
+                0.0
+            } else if SUB_CELL && t == CellType::Air {
+                let fb = dn / rest;
+                let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
+                1.0 / theta.clamp(MIN_SURFACE_FRACTION, 1.0)
+            } else {
+                1.0
+            }
+        };
+        let sum = weight(tl[k], dl[k])
+            + weight(tr[k], dr[k])
+            + weight(td[k], dd[k])
+            + weight(tu[k], du[k]);
+        let target = if f.drift == 0.0 {
+            0.0
+        } else {
+            let excess = fa - 1.0 - DRIFT_DEAD_BAND;
+            if excess > 0.0 { f.drift * excess } else { 0.0 }
+        };
+        let divergence = u1[k] - u0[k] + v1[k] - v0[k];
+        let walled_in = sum == 0.0;
+        diag[k] = sum;
+        inv_diag[k] = if walled_in { 0.0 } else { 1.0 / sum };
+        rhs[k] = if walled_in { 0.0 } else { target - divergence };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::surface_fraction;
+    use super::*;
+    use crate::sim::MacGrid;
+
+    /// The system cell by cell, as the projection assembled it before the runs.
+    fn cell_by_cell(grid: &MacGrid, drift: f32, sub_cell: bool) -> PressureSystem {
+        let (n, nx) = (grid.len(), grid.nx);
+        let mut s = PressureSystem {
+            nx,
+            diag: vec![0.0; n],
+            inv_diag: vec![0.0; n],
+            rhs: vec![0.0; n],
+            ..Default::default()
+        };
+        let types = &grid.cell_type;
+        let weight = |c: usize, n: usize| match types[n] {
+            CellType::Solid => 0.0,
+            CellType::Air if sub_cell => 1.0 / surface_fraction(grid, c, n),
+            _ => 1.0,
+        };
+        for &c in &grid.fluid_cells {
+            let c = c as usize;
+            let diag = weight(c, c - 1) + weight(c, c + 1) + weight(c, c - nx) + weight(c, c + nx);
+            if diag == 0.0 {
+                continue;
+            }
+            let target = if drift == 0.0 {
+                0.0
+            } else {
+                let excess = grid.density[c] / grid.rest_density - 1.0 - DRIFT_DEAD_BAND;
+                if excess > 0.0 { drift * excess } else { 0.0 }
+            };
+            s.diag[c] = diag;
+            s.rhs[c] = target - grid.divergence(c);
+            s.inv_diag[c] = 1.0 / diag;
+        }
+        s
+    }
+
+    /// A grid of every neighbourhood: walls, an obstacle, scattered air and fluid, a walled-in
+    /// fluid cell, densities from empty to compressed, and random face velocities.
+    fn mixed_grid() -> MacGrid {
+        let (nx, ny) = (37, 23);
+        let mut g = MacGrid::new(nx, ny, 0.1);
+        g.rest_density = 2.5;
+        let mut seed = 7u32;
+        let mut next = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = i + j * nx;
+                let wall = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
+                let r = next();
+                g.cell_type[c] = if wall || r < 0.1 {
+                    CellType::Solid
+                } else if r < 0.3 {
+                    CellType::Air
+                } else {
+                    CellType::Fluid
+                };
+                g.density[c] = 4.0 * next();
+            }
+        }
+        // One fluid cell walled in on every side.
+        let c = 5 + 5 * nx;
+        for n in [c - 1, c + 1, c - nx, c + nx] {
+            g.cell_type[n] = CellType::Solid;
+        }
+        g.cell_type[c] = CellType::Fluid;
+        for x in g.u.iter_mut().chain(g.v.iter_mut()) {
+            *x = 2.0 * next() - 1.0;
+        }
+        g.fluid_cells = (0..g.len() as u32)
+            .filter(|&c| g.cell_type[c as usize] == CellType::Fluid)
+            .collect();
+        g
+    }
+
+    #[test]
+    fn runs_assemble_the_same_bits_as_cell_by_cell_on_every_kernel() {
+        let grid = mixed_grid();
+        for sub_cell in [false, true] {
+            for drift in [0.0, 0.7] {
+                let expected = cell_by_cell(&grid, drift, sub_cell);
+                let fields = Fields {
+                    types: &grid.cell_type,
+                    density: &grid.density,
+                    u: &grid.u,
+                    v: &grid.v,
+                    nx: grid.nx,
+                    rest_density: grid.rest_density,
+                    drift,
+                };
+                let fresh = || PressureSystem {
+                    nx: grid.nx,
+                    diag: vec![0.0; grid.len()],
+                    inv_diag: vec![0.0; grid.len()],
+                    rhs: vec![0.0; grid.len()],
+                    ..Default::default()
+                };
+                let mut got = fresh();
+                assemble(&mut got, &fields, &grid.fluid_cells, sub_cell);
+                // The portable loop alone, whatever this CPU has.
+                let mut portable = fresh();
+                for &c in &grid.fluid_cells {
+                    let c = c as usize;
+                    let (d, i, r) = (
+                        &mut portable.diag[c..c + 1],
+                        &mut portable.inv_diag[c..c + 1],
+                        &mut portable.rhs[c..c + 1],
+                    );
+                    if sub_cell {
+                        run_sub_cell(d, i, r, &fields, c);
+                    } else {
+                        run_cell_centre(d, i, r, &fields, c);
+                    }
+                }
+                for s in [&got, &portable] {
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(
+                        bits(&s.diag),
+                        bits(&expected.diag),
+                        "diag, sub-cell {sub_cell}"
+                    );
+                    assert_eq!(bits(&s.inv_diag), bits(&expected.inv_diag), "1/diag");
+                    assert_eq!(bits(&s.rhs), bits(&expected.rhs), "rhs, drift {drift}");
+                }
+                let c = 5 + 5 * grid.nx;
+                assert_eq!((got.diag[c], got.rhs[c]), (0.0, 0.0), "walled-in cell");
+                assert!(got.diag.iter().any(|&d| d > 0.0 && d.fract() != 0.0) == sub_cell);
+            }
+        }
+    }
+}
