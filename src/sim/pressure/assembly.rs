@@ -31,6 +31,29 @@ pub(super) struct Fields<'a> {
     pub drift: f32,
 }
 
+/// The runs of consecutive cells in `cells` (sorted by index), as index ranges.
+fn runs(cells: &[u32]) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+    let mut k = 0;
+    std::iter::from_fn(move || {
+        let lo = *cells.get(k)? as usize;
+        let mut len = 1;
+        while k + len < cells.len() && cells[k + len] as usize == lo + len {
+            len += 1;
+        }
+        k += len;
+        Some(lo..lo + len)
+    })
+}
+
+/// The surface fraction `θ` between a fluid cell of relative density `fa` and an air cell of
+/// density `dn`: [`super::surface_fraction`]'s arithmetic, for a rest density `rest > 0`.
+#[inline(always)]
+fn theta(fa: f32, dn: f32, rest: f32) -> f32 {
+    let fb = dn / rest;
+    let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
+    theta.clamp(MIN_SURFACE_FRACTION, 1.0)
+}
+
 /// Writes the diagonal, its inverse and the right-hand side of every cell in `fluid_cells`
 /// (sorted by index, no cell on the grid's border) into `system`, whose vectors must be zero
 /// there. A cell walled in on every side keeps zeros (no equation).
@@ -43,15 +66,8 @@ pub(super) fn assemble(
     // With no rest density the surface fraction is 1, whose weight `1/1` the cell-centre
     // surface gives too.
     let sub_cell = sub_cell && fields.rest_density > 0.0;
-    let mut k = 0;
-    while k < fluid_cells.len() {
-        let lo = fluid_cells[k] as usize;
-        let mut len = 1;
-        while k + len < fluid_cells.len() && fluid_cells[k + len] as usize == lo + len {
-            len += 1;
-        }
-        k += len;
-        let run = lo..lo + len;
+    for run in runs(fluid_cells) {
+        let lo = run.start;
         let out = (
             &mut system.diag[run.clone()],
             &mut system.inv_diag[run.clone()],
@@ -128,9 +144,7 @@ fn run_body<const SUB_CELL: bool>(
             if t == CellType::Solid {
                 0.0
             } else if SUB_CELL && t == CellType::Air {
-                let fb = dn / rest;
-                let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
-                1.0 / theta.clamp(MIN_SURFACE_FRACTION, 1.0)
+                1.0 / theta(fa, dn, rest)
             } else {
                 1.0
             }
@@ -151,6 +165,49 @@ fn run_body<const SUB_CELL: bool>(
         inv_diag[k] = if walled_in { 0.0 } else { 1.0 / sum };
         rhs[k] = if walled_in { 0.0 } else { target - divergence };
     }
+}
+
+#[cfg(test)]
+/// A grid of every neighbourhood: walls, an obstacle, scattered air and fluid, a walled-in
+/// fluid cell, densities from empty to compressed, and random face velocities.
+fn mixed_grid() -> crate::sim::MacGrid {
+    use crate::sim::MacGrid;
+    let (nx, ny) = (37, 23);
+    let mut g = MacGrid::new(nx, ny, 0.1);
+    g.rest_density = 2.5;
+    let mut seed = 7u32;
+    let mut next = || {
+        seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (seed >> 8) as f32 / (1u32 << 24) as f32
+    };
+    for j in 0..ny {
+        for i in 0..nx {
+            let c = i + j * nx;
+            let wall = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
+            let r = next();
+            g.cell_type[c] = if wall || r < 0.1 {
+                CellType::Solid
+            } else if r < 0.3 {
+                CellType::Air
+            } else {
+                CellType::Fluid
+            };
+            g.density[c] = 4.0 * next();
+        }
+    }
+    // One fluid cell walled in on every side.
+    let c = 5 + 5 * nx;
+    for n in [c - 1, c + 1, c - nx, c + nx] {
+        g.cell_type[n] = CellType::Solid;
+    }
+    g.cell_type[c] = CellType::Fluid;
+    for x in g.u.iter_mut().chain(g.v.iter_mut()) {
+        *x = 2.0 * next() - 1.0;
+    }
+    g.fluid_cells = (0..g.len() as u32)
+        .filter(|&c| g.cell_type[c as usize] == CellType::Fluid)
+        .collect();
+    g
 }
 
 #[cfg(test)]
@@ -192,47 +249,6 @@ mod tests {
             s.inv_diag[c] = 1.0 / diag;
         }
         s
-    }
-
-    /// A grid of every neighbourhood: walls, an obstacle, scattered air and fluid, a walled-in
-    /// fluid cell, densities from empty to compressed, and random face velocities.
-    fn mixed_grid() -> MacGrid {
-        let (nx, ny) = (37, 23);
-        let mut g = MacGrid::new(nx, ny, 0.1);
-        g.rest_density = 2.5;
-        let mut seed = 7u32;
-        let mut next = || {
-            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (seed >> 8) as f32 / (1u32 << 24) as f32
-        };
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = i + j * nx;
-                let wall = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
-                let r = next();
-                g.cell_type[c] = if wall || r < 0.1 {
-                    CellType::Solid
-                } else if r < 0.3 {
-                    CellType::Air
-                } else {
-                    CellType::Fluid
-                };
-                g.density[c] = 4.0 * next();
-            }
-        }
-        // One fluid cell walled in on every side.
-        let c = 5 + 5 * nx;
-        for n in [c - 1, c + 1, c - nx, c + nx] {
-            g.cell_type[n] = CellType::Solid;
-        }
-        g.cell_type[c] = CellType::Fluid;
-        for x in g.u.iter_mut().chain(g.v.iter_mut()) {
-            *x = 2.0 * next() - 1.0;
-        }
-        g.fluid_cells = (0..g.len() as u32)
-            .filter(|&c| g.cell_type[c as usize] == CellType::Fluid)
-            .collect();
-        g
     }
 
     #[test]
