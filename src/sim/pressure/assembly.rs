@@ -31,7 +31,7 @@ pub(super) struct Fields<'a> {
     pub drift: f32,
 }
 
-/// The runs of consecutive cells in `cells` (sorted by index), as index ranges.
+/// The runs of consecutive indices in `cells`, in their order, as index ranges.
 fn runs(cells: &[u32]) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
     let mut k = 0;
     std::iter::from_fn(move || {
@@ -55,8 +55,9 @@ fn theta(fa: f32, dn: f32, rest: f32) -> f32 {
 }
 
 /// Writes the diagonal, its inverse and the right-hand side of every cell in `fluid_cells`
-/// (sorted by index, no cell on the grid's border) into `system`, whose vectors must be zero
-/// there. A cell walled in on every side keeps zeros (no equation).
+/// (none on the grid's border; index order gives the longest runs, any order is correct) into
+/// `system`, whose vectors must be zero there. A cell walled in on every side keeps zeros (no
+/// equation).
 pub(super) fn assemble(
     system: &mut PressureSystem,
     fields: &Fields,
