@@ -11,8 +11,9 @@
 //! branch-free arithmetic, which lets the loop run eight cells wide; it is compiled twice, as
 //! written and for AVX2, and chosen at run time (`avx2_twins!` in `sim::cpu`). Per cell these
 //! are the operations of the cell-by-cell form, in the same order and without fused
-//! multiply-adds, so the result is the same to the bit (a test compares both). A perf profile of
-//! the cell-by-cell loop put it at 11 ns a fluid cell, most of it branches on neighbour types.
+//! multiply-adds, so the result is the same to the bit (a test compares both). In a perf
+//! profile at res 200 the cell-by-cell loop took about 7 ns a fluid cell, most of it branches on
+//! the neighbours' types; the runs take about 2.
 
 use super::{DRIFT_DEAD_BAND, MIN_SURFACE_FRACTION, PressureSystem};
 use crate::sim::CellType;
