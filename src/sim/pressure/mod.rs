@@ -136,10 +136,9 @@ pub fn project(
     };
 
     // Pressure is zero outside the fluid; inside it keeps last step's value as a warm start.
+    // Written as a select on every cell, so that the loop runs in vector registers.
     for (p, &t) in grid.pressure.iter_mut().zip(&grid.cell_type) {
-        if t != CellType::Fluid {
-            *p = 0.0;
-        }
+        *p = if t == CellType::Fluid { *p } else { 0.0 };
     }
     let sub_cell = params.sub_cell_surface;
     let fields = assembly::Fields {
