@@ -22,10 +22,11 @@ pub fn has_avx2() -> bool {
 /// Defines each listed function twice: as written (baseline x86-64, four floats a register) and
 /// compiled for AVX2 (eight), chosen at run time, for loops the compiler vectorises on its own.
 /// `fn name / name_avx2 = body(args) -> R;` makes `name` call `body` (which must be
-/// `#[inline(always)]`) through the AVX2 twin where the CPU has AVX2. No fused multiply-add is
-/// enabled, so both give the same bits; only the width differs.
+/// `#[inline(always)]`) through the AVX2 twin where the CPU has AVX2; `body::<true>(args)` picks
+/// one instance of a body generic over a constant. No fused multiply-add is enabled, so both
+/// give the same bits; only the width differs.
 macro_rules! avx2_twins {
-    ($($(#[$doc:meta])* fn $name:ident / $avx2:ident = $body:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)?;)*) => {$(
+    ($($(#[$doc:meta])* fn $name:ident / $avx2:ident = $body:ident $(::<$generic:tt>)? ($($arg:ident: $ty:ty),*) $(-> $ret:ty)?;)*) => {$(
         $(#[$doc])*
         fn $name($($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
@@ -33,13 +34,13 @@ macro_rules! avx2_twins {
                 // SAFETY: the CPU has AVX2.
                 return unsafe { $avx2($($arg),*) };
             }
-            $body($($arg),*)
+            $body $(::<$generic>)? ($($arg),*)
         }
 
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
         fn $avx2($($arg: $ty),*) $(-> $ret)? {
-            $body($($arg),*)
+            $body $(::<$generic>)? ($($arg),*)
         }
     )*};
 }

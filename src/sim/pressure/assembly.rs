@@ -15,7 +15,7 @@
 //! profile at res 200 the cell-by-cell loop took about 7 ns a fluid cell, most of it branches on
 //! the neighbours' types; the runs take about 2.
 
-use super::{DRIFT_DEAD_BAND, MIN_SURFACE_FRACTION, PressureSystem};
+use super::{PressureSystem, drift_for, surface_fraction_of};
 use crate::sim::CellType;
 use crate::sim::cpu::avx2_twins;
 
@@ -44,15 +44,6 @@ fn runs(cells: &[u32]) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
         k += len;
         Some(lo..lo + len)
     })
-}
-
-/// The surface fraction `θ` between a fluid cell of relative density `fa` and an air cell of
-/// density `dn`: [`super::surface_fraction`]'s arithmetic, for a rest density `rest > 0`.
-#[inline(always)]
-fn theta(fa: f32, dn: f32, rest: f32) -> f32 {
-    let fb = dn / rest;
-    let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
-    theta.clamp(MIN_SURFACE_FRACTION, 1.0)
 }
 
 /// Writes the diagonal, its inverse and the right-hand side of every cell in `fluid_cells`
@@ -85,35 +76,13 @@ pub(super) fn assemble(
 
 avx2_twins! {
     /// [`run_body`] with the surface at the air cell's centre, eight wide where the CPU can.
-    fn assemble_cell_centre / assemble_cell_centre_avx2 = run_cell_centre(
+    fn assemble_cell_centre / assemble_cell_centre_avx2 = run_body::<false>(
         diag: &mut [f32], inv_diag: &mut [f32], rhs: &mut [f32], fields: &Fields, lo: usize
     );
     /// [`run_body`] with the sub-cell surface, eight wide where the CPU can.
-    fn assemble_sub_cell / assemble_sub_cell_avx2 = run_sub_cell(
+    fn assemble_sub_cell / assemble_sub_cell_avx2 = run_body::<true>(
         diag: &mut [f32], inv_diag: &mut [f32], rhs: &mut [f32], fields: &Fields, lo: usize
     );
-}
-
-#[inline(always)]
-fn run_cell_centre(
-    diag: &mut [f32],
-    inv_diag: &mut [f32],
-    rhs: &mut [f32],
-    fields: &Fields,
-    lo: usize,
-) {
-    run_body::<false>(diag, inv_diag, rhs, fields, lo);
-}
-
-#[inline(always)]
-fn run_sub_cell(
-    diag: &mut [f32],
-    inv_diag: &mut [f32],
-    rhs: &mut [f32],
-    fields: &Fields,
-    lo: usize,
-) {
-    run_body::<true>(diag, inv_diag, rhs, fields, lo);
 }
 
 /// One run of consecutive fluid cells starting at cell `lo`, one entry per cell in each output.
@@ -146,7 +115,7 @@ fn run_body<const SUB_CELL: bool>(
             if t == CellType::Solid {
                 0.0
             } else if SUB_CELL && t == CellType::Air {
-                1.0 / theta(fa, dn, rest)
+                1.0 / surface_fraction_of(fa, dn, rest)
             } else {
                 1.0
             }
@@ -158,8 +127,7 @@ fn run_body<const SUB_CELL: bool>(
         let target = if f.drift == 0.0 {
             0.0
         } else {
-            let excess = fa - 1.0 - DRIFT_DEAD_BAND;
-            if excess > 0.0 { f.drift * excess } else { 0.0 }
+            drift_for(fa, f.drift)
         };
         let divergence = u1[k] - u0[k] + v1[k] - v0[k];
         let walled_in = sum == 0.0;
@@ -214,7 +182,7 @@ fn mixed_grid() -> crate::sim::MacGrid {
 
 #[cfg(test)]
 mod tests {
-    use super::super::surface_fraction;
+    use super::super::{DRIFT_DEAD_BAND, surface_fraction};
     use super::*;
     use crate::sim::MacGrid;
 
@@ -287,9 +255,9 @@ mod tests {
                         &mut portable.rhs[c..c + 1],
                     );
                     if sub_cell {
-                        run_sub_cell(d, i, r, &fields, c);
+                        run_body::<true>(d, i, r, &fields, c);
                     } else {
-                        run_cell_centre(d, i, r, &fields, c);
+                        run_body::<false>(d, i, r, &fields, c);
                     }
                 }
                 for s in [&got, &portable] {

@@ -97,7 +97,14 @@ fn drift_target(grid: &MacGrid, c: usize, stiffness_h_over_dt: f32) -> f32 {
     if stiffness_h_over_dt == 0.0 {
         return 0.0;
     }
-    let excess = grid.density[c] / grid.rest_density - 1.0 - DRIFT_DEAD_BAND;
+    drift_for(grid.density[c] / grid.rest_density, stiffness_h_over_dt)
+}
+
+/// [`drift_target`] of a cell at `relative_density` (its density over the rest density), for a
+/// non-zero stiffness.
+#[inline(always)]
+fn drift_for(relative_density: f32, stiffness_h_over_dt: f32) -> f32 {
+    let excess = relative_density - 1.0 - DRIFT_DEAD_BAND;
     if excess > 0.0 {
         stiffness_h_over_dt * excess
     } else {
@@ -248,8 +255,15 @@ pub fn surface_fraction(grid: &MacGrid, c: usize, n: usize) -> f32 {
     if grid.rest_density <= 0.0 {
         return 1.0;
     }
-    let fa = grid.density[c] / grid.rest_density;
-    let fb = grid.density[n] / grid.rest_density;
+    let rest = grid.rest_density;
+    surface_fraction_of(grid.density[c] / rest, grid.density[n], rest)
+}
+
+/// [`surface_fraction`] from a fluid cell at `relative_density` (its density over `rest`, which
+/// must be positive) to an air cell of density `air_density`.
+#[inline(always)]
+fn surface_fraction_of(relative_density: f32, air_density: f32, rest: f32) -> f32 {
+    let (fa, fb) = (relative_density, air_density / rest);
     let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
     theta.clamp(MIN_SURFACE_FRACTION, 1.0)
 }
