@@ -7,6 +7,7 @@ use super::{
 use crate::sim::boundary::LeakCount;
 use crate::sim::diagnostics::elapsed_ms;
 use crate::sim::parallel::{Executor, Job};
+use crate::sim::team::Team;
 use crate::sim::{self, FluidParams, StageTimes, step};
 use bevy::prelude::*;
 use bevy::tasks::{ComputeTaskPool, TaskPool};
@@ -335,17 +336,26 @@ fn density(
     plan.times.density += elapsed_ms(t);
 }
 
-fn project(mut grid: ResMut<FluidGrid>, active: Res<ActiveParams>, mut plan: ResMut<SubstepPlan>) {
+/// The pressure solve's executor: a [`Team`] as large as the compute pool, whose helpers spin
+/// between the solve's short kernels instead of sleeping as the pool's threads do.
+struct SolveTeam(Team);
+
+impl Default for SolveTeam {
+    fn default() -> Self {
+        Self(Team::new(TaskPoolExecutor.threads()))
+    }
+}
+
+fn project(
+    mut grid: ResMut<FluidGrid>,
+    active: Res<ActiveParams>,
+    mut plan: ResMut<SubstepPlan>,
+    team: Local<SolveTeam>,
+) {
     let t = Instant::now();
     // Only the last sub-step's divergence reaches the diagnostics.
     let last = plan.clock.left == 0;
-    let stats = step::project(
-        &mut grid.0,
-        &active.0,
-        plan.current.dt,
-        last,
-        &TaskPoolExecutor,
-    );
+    let stats = step::project(&mut grid.0, &active.0, plan.current.dt, last, &team.0);
     plan.iterations += stats.iterations;
     plan.last = stats;
     plan.times.project += elapsed_ms(t);

@@ -21,7 +21,8 @@
 //! [`cfl`] decides the sub-steps (from particle speed and from how fast anything closes on an
 //! obstacle), [`diagnostics`] measures every step, [`scene`] builds the set-ups, [`sweep`]
 //! scripts an obstacle drag, [`cpu`] says whether the AVX2 kernels can run, [`parallel`] cuts
-//! stages into jobs for any thread pool, and [`Simulation`] ties it together for headless use.
+//! stages into jobs for any thread pool, [`team`] runs the pressure solve's short kernels on
+//! every core, and [`Simulation`] ties it together for headless use.
 //!
 //! # Accuracy
 //! - The free surface is placed inside its cell, where the particle density falls to half the
@@ -57,6 +58,7 @@ pub mod simulation;
 pub mod stability;
 pub mod step;
 pub mod sweep;
+pub mod team;
 pub mod transfer;
 pub mod walls;
 

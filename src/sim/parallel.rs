@@ -20,6 +20,13 @@ pub trait Executor: Sync {
 
     /// How many jobs can run at once: the split to use where the result does not depend on it.
     fn threads(&self) -> usize;
+
+    /// Whether a batch starts on every thread within about a microsecond
+    /// ([`crate::sim::team::Team`]), so that kernels of tens of microseconds pay to split; a task
+    /// pool that wakes sleeping threads does not.
+    fn fine_grained(&self) -> bool {
+        false
+    }
 }
 
 /// Runs jobs one after another on the calling thread.

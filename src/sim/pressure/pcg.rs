@@ -26,6 +26,10 @@ use crate::sim::{CellType, Preconditioner};
 /// loops to the pool would cost more than they take).
 const PARALLEL_FLUID: usize = 131_072;
 
+/// The same for an executor whose batches start within a microsecond
+/// ([`Executor::fine_grained`]): a vector update over this many cells takes about 5 µs.
+const FINE_GRAINED_FLUID: usize = 8_192;
+
 /// The fluid cells cut into [`CHUNKS`] runs, each swept densely over the stretch of grid indices
 /// from its first fluid cell to just past its last.
 ///
@@ -44,7 +48,7 @@ struct CellChunks {
 }
 
 impl CellChunks {
-    fn new(fluid_cells: &[u32], n: usize, threads: usize) -> Self {
+    fn new(fluid_cells: &[u32], n: usize, exec: &impl Executor) -> Self {
         let cells = chunk_bounds(fluid_cells.len());
         let mut grid = [n; CHUNKS + 1];
         grid[0] = 0;
@@ -63,7 +67,13 @@ impl CellChunks {
         Self {
             grid,
             dense,
-            parallel: threads > 1 && fluid_cells.len() >= PARALLEL_FLUID,
+            parallel: exec.threads() > 1
+                && fluid_cells.len()
+                    >= if exec.fine_grained() {
+                        FINE_GRAINED_FLUID
+                    } else {
+                        PARALLEL_FLUID
+                    },
         }
     }
 
@@ -241,7 +251,7 @@ pub fn solve_pcg(
             v.resize(n, 0.0);
         }
     }
-    let chunks = CellChunks::new(fluid_cells, n, exec.threads());
+    let chunks = CellChunks::new(fluid_cells, n, exec);
     let b_max = chunks
         .dense
         .iter()
@@ -535,21 +545,31 @@ mod tests {
             let out = solve_pcg(system, &mut buffers, &mut p, cells, shape, settings, exec);
             (p, out)
         }
-        let threads = crate::sim::parallel::ScopedThreads;
-        let (serial, threaded) = (
-            solve(&system, &types, &cells, &Serial),
-            solve(&system, &types, &cells, &threads),
-        );
+        let serial = solve(&system, &types, &cells, &Serial);
         assert!(serial.1.residual <= 1e-3, "residual {}", serial.1.residual);
-        assert_eq!(serial.1, threaded.1);
-        assert!(
-            serial
-                .0
-                .iter()
-                .zip(&threaded.0)
-                .all(|(a, b)| a.to_bits() == b.to_bits()),
-            "pressures differ"
-        );
+        let team = crate::sim::team::Team::new(3);
+        for (name, threaded) in [
+            (
+                "scoped threads",
+                solve(
+                    &system,
+                    &types,
+                    &cells,
+                    &crate::sim::parallel::ScopedThreads,
+                ),
+            ),
+            ("a team of three", solve(&system, &types, &cells, &team)),
+        ] {
+            assert_eq!(serial.1, threaded.1, "{name}");
+            assert!(
+                serial
+                    .0
+                    .iter()
+                    .zip(&threaded.0)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "pressures differ on {name}"
+            );
+        }
         // Solved: the residual of every fluid cell is within the tolerance of max |b|.
         let worst = cells
             .iter()

@@ -353,9 +353,9 @@ impl Multigrid {
         let last = l + 1 == self.used;
         {
             let level = &mut self.levels[l];
-            for &c in &level.cells {
-                level.x[c as usize] = 0.0;
-            }
+            // `x` is zero outside the fluid, so clearing it whole is clearing its fluid cells,
+            // as one dense store instead of one scattered store a cell.
+            level.x.fill(0.0);
             let sweeps = if last { COARSE_SWEEPS } else { SMOOTHING };
             for _ in 0..sweeps {
                 sweep(level, true, exec);
@@ -372,7 +372,7 @@ impl Multigrid {
         }
         {
             let (done, rest) = self.levels.split_at_mut(l + 1);
-            restrict(&done[l], &mut rest[0]);
+            restrict(&done[l], &mut rest[0], exec);
         }
         self.cycle(l + 1, exec);
         {
@@ -441,6 +441,7 @@ mod tests {
     use super::tests_support::{fluid_of, pool};
     use super::*;
     use crate::sim::parallel::{ScopedThreads, Serial};
+    use crate::sim::team::Team;
 
     #[test]
     fn v_cycle_is_symmetric_so_cg_may_use_it() {
@@ -524,9 +525,31 @@ mod tests {
     }
 
     #[test]
-    fn parallel_sweeps_match_serial_bit_for_bit() {
+    fn a_v_cycle_is_the_same_bits_on_every_executor() {
         let (nx, ny) = (260, 200);
-        let (system, types) = pool(nx, ny, 150);
+        let (mut system, mut types) = pool(nx, ny, 150);
+        // A solid block and air pockets inside the water: bent interpolation stencils and spans
+        // with holes, on every level.
+        for j in 40..61 {
+            for i in 90..131 {
+                types[i + j * nx] = CellType::Solid;
+            }
+        }
+        for k in 0..60 {
+            types[(11 + k * 17) % (nx - 2) + 1 + (10 + k % 130) * nx] = CellType::Air;
+        }
+        for c in 0..nx * ny {
+            system.diag[c] = 0.0;
+            if types[c] == CellType::Fluid {
+                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
+                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+            }
+            system.inv_diag[c] = if system.diag[c] > 0.0 {
+                1.0 / system.diag[c]
+            } else {
+                0.0
+            };
+        }
         let b: Vec<f32> = (0..nx * ny)
             .map(|c| {
                 if system.diag[c] > 0.0 {
@@ -536,18 +559,28 @@ mod tests {
                 }
             })
             .collect();
-        let mut out = Vec::new();
-        for threaded in [false, true] {
+        let cycle = |exec: &dyn Fn(&mut Multigrid, &mut Vec<f32>)| {
             let mut mg = Multigrid::default();
             mg.build(&system, &types, &fluid_of(&system), ny);
+            assert!(mg.depth() >= 4, "{} levels", mg.depth());
+            // The finest level is cut into bands on a fine-grained executor.
+            assert!(mg.levels[0].span_cells >= smooth::FINE_GRAINED_SPAN);
             let mut x = vec![0.0; nx * ny];
-            if threaded {
-                mg.apply(&b, &mut x, &ScopedThreads);
-            } else {
-                mg.apply(&b, &mut x, &Serial);
-            }
-            out.push(x);
+            exec(&mut mg, &mut x);
+            x.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
+        };
+        let serial = cycle(&|mg, x| mg.apply(&b, x, &Serial));
+        assert!(serial.iter().any(|&v| v != 0), "the cycle did nothing");
+        let (two, three) = (Team::new(2), Team::new(3));
+        for (name, bits) in [
+            (
+                "scoped threads",
+                cycle(&|mg, x| mg.apply(&b, x, &ScopedThreads)),
+            ),
+            ("a team of two", cycle(&|mg, x| mg.apply(&b, x, &two))),
+            ("a team of three", cycle(&|mg, x| mg.apply(&b, x, &three))),
+        ] {
+            assert!(bits == serial, "{name} differs from one thread");
         }
-        assert_eq!(out[0], out[1]);
     }
 }

@@ -5,9 +5,10 @@
 //! cells go through one register (the binary targets baseline x86-64, so the kernel is chosen at
 //! run time, as the transfers' kernels are). Cells of the span that are not fluid have
 //! `inv_diag = 0` and `b = 0`, so the update leaves them at zero. A half-sweep changes only cells
-//! of its colour: on one thread it stores whole blocks of eight, the other colour's cells
-//! written back as they were loaded; when rows run on several threads it stores only its colour
-//! (masked stores), so it never writes a cell another row's job reads. The masked 256-bit store
+//! of its colour: it stores whole blocks of eight, the other colour's cells written back as they
+//! were loaded, except in the first and last row of a band of rows that runs beside other bands:
+//! there it stores only its colour (masked stores), so it never writes a cell another band's job
+//! reads. The masked 256-bit store
 //! is microcoded on AMD's cores: with it the smoother was store-bound, and whole-block stores cut
 //! the res-200 tank's `project` stage by about 1.5 ms a step (of 11.7).
 //!
@@ -19,23 +20,27 @@
 use super::{Level, PIECES};
 use crate::sim::parallel::{Executor, Job};
 
-/// Span cells (summed over a level's rows) before a kernel is cut into row bands for the
-/// executor: below this a dense pass takes a few tens of microseconds, less than handing it out.
+/// Span cells (summed over a level's rows) before a kernel is cut into row bands for a task
+/// pool: below this a dense pass takes a few tens of microseconds, less than handing it out.
 pub(super) const PARALLEL_SPAN: usize = 262_144;
+
+/// The same for an executor whose batches start within a microsecond
+/// ([`Executor::fine_grained`]): a half-sweep over this many cells takes about 10 µs.
+pub(super) const FINE_GRAINED_SPAN: usize = 16_384;
 
 /// A level's vector, written at disjoint cells by several jobs at once.
 #[derive(Clone, Copy)]
-struct Shared(*mut f32);
+pub(super) struct Shared(pub(super) *mut f32);
 
 // SAFETY: jobs share a `Shared` only within one kernel call, where each writes cells of its own
-// rows only (of one colour, for a half-sweep) and reads only cells no job writes during the call
-// (see `sweep` and `residual`).
+// only (its rows, of one colour, for a half-sweep; its fluid cells for a prolongation) and reads
+// only cells no job writes during the call (see `sweep`, `residual` and `transfers::prolong`).
 unsafe impl Send for Shared {}
 unsafe impl Sync for Shared {}
 
 impl Shared {
     /// The start of the vector (a method, so closures capture the whole `Shared`).
-    fn ptr(self) -> *mut f32 {
+    pub(super) fn ptr(self) -> *mut f32 {
         self.0
     }
 }
@@ -50,25 +55,37 @@ pub(super) struct Kernels {
 }
 
 impl Kernels {
-    /// The fastest this CPU offers, parallel from [`PARALLEL_SPAN`].
-    pub(super) fn best() -> Self {
+    /// The fastest this CPU offers, parallel from [`PARALLEL_SPAN`] (or [`FINE_GRAINED_SPAN`]
+    /// on a fine-grained executor).
+    pub(super) fn best(exec: &impl Executor) -> Self {
         Self {
             avx2: crate::sim::cpu::has_avx2(),
-            parallel_span: PARALLEL_SPAN,
+            parallel_span: if exec.fine_grained() {
+                FINE_GRAINED_SPAN
+            } else {
+                PARALLEL_SPAN
+            },
         }
     }
 }
 
 /// Whether [`for_rows`] hands `level`'s rows to the executor.
-fn parallel(level: &Level, exec: &impl Executor, kernels: Kernels) -> bool {
+pub(super) fn parallel(level: &Level, exec: &impl Executor, kernels: Kernels) -> bool {
     level.span_cells >= kernels.parallel_span && exec.threads() > 1
 }
 
-/// Runs `row(j)` for every row with a span, in bands of rows on `exec` when the level is big.
-fn for_rows(level: &Level, exec: &impl Executor, kernels: Kernels, row: impl Fn(usize) + Sync) {
+/// Runs `row(j, shared)` for every row with a span, in bands of rows on `exec` when the level
+/// is big; `shared` says whether another band's job may read row `j` meanwhile (the first and
+/// last row of a band, when the bands run in parallel).
+fn for_rows(
+    level: &Level,
+    exec: &impl Executor,
+    kernels: Kernels,
+    row: impl Fn(usize, bool) + Sync,
+) {
     let ny = level.ny;
     if !parallel(level, exec, kernels) {
-        (1..ny - 1).for_each(row);
+        (1..ny - 1).for_each(|j| row(j, false));
         return;
     }
     let row = &row;
@@ -77,7 +94,7 @@ fn for_rows(level: &Level, exec: &impl Executor, kernels: Kernels, row: impl Fn(
         .step_by(per)
         .map(|j0| {
             let j1 = (j0 + per).min(ny - 1);
-            Box::new(move || (j0..j1).for_each(row)) as Job
+            Box::new(move || (j0..j1).for_each(|j| row(j, j == j0 || j + 1 == j1))) as Job
         })
         .collect();
     exec.run(jobs);
@@ -89,7 +106,7 @@ fn for_rows(level: &Level, exec: &impl Executor, kernels: Kernels, row: impl Fn(
 /// fluid, where `x` stays zero), so the cells of one colour can be updated in any order or all at
 /// once with the same result.
 pub(super) fn sweep(level: &mut Level, red: bool, exec: &impl Executor) {
-    sweep_with(level, red, exec, Kernels::best());
+    sweep_with(level, red, exec, Kernels::best(exec));
 }
 
 /// [`sweep`] with the given kernels.
@@ -102,11 +119,9 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
     let x = Shared(level.x.as_mut_ptr());
     let (b, inv, spans) = (&level.b[..], &level.inv_diag[..], &level.spans[..]);
     let fast = kernels.avx2;
-    // On one thread a row may store whole blocks of eight (its other colour's cells written
-    // back unchanged); rows on several threads store only their colour, because a neighbouring
-    // row's job reads the other colour meanwhile.
-    let whole = !parallel(level, exec, kernels);
-    for_rows(level, exec, kernels, |j| {
+    // A row may store whole blocks of eight (its other colour's cells written back unchanged),
+    // except a row that another band's job reads meanwhile: that one stores only its colour.
+    for_rows(level, exec, kernels, |j, shared| {
         let [lo, hi] = spans[j].map(|v| v as usize);
         if lo >= hi {
             return;
@@ -115,7 +130,8 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
         // SAFETY: `1 <= lo < hi <= nx − 1` and `1 <= j < ny − 1` (the ring), so every cell and
         // neighbour touched is inside the vectors (asserted to be `nx·ny` long). This row's job
         // alone writes its cells of colour `want`; the neighbours it reads are of the other
-        // colour, which no job writes in this half-sweep.
+        // colour, which no job writes in this half-sweep (a whole-block store, which rewrites
+        // them, is used only in rows no other job reads).
         unsafe {
             let row = Row {
                 x: x.ptr(),
@@ -126,7 +142,7 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
                 end: j * nx + hi,
                 // Lane `k` from the span's start is of colour `want` if `(lo + j + k) % 2 == want`.
                 offset: (lo + j + want) % 2,
-                whole,
+                whole: !shared,
             };
             #[cfg(target_arch = "x86_64")]
             if fast {
@@ -141,7 +157,7 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
 
 /// `r ← b − A·x` over each row's span (zero at the span's cells that are not fluid).
 pub(super) fn residual(level: &mut Level, exec: &impl Executor) {
-    residual_with(level, exec, Kernels::best());
+    residual_with(level, exec, Kernels::best(exec));
 }
 
 /// [`residual`] with the given kernels.
@@ -159,7 +175,7 @@ fn residual_with(level: &mut Level, exec: &impl Executor, kernels: Kernels) {
         &level.spans[..],
     );
     let fast = kernels.avx2;
-    for_rows(level, exec, kernels, |j| {
+    for_rows(level, exec, kernels, |j, _| {
         let [lo, hi] = spans[j].map(|v| v as usize);
         if lo >= hi {
             return;
@@ -424,9 +440,9 @@ mod tests {
             ..k
         };
         for (kernels, threads) in [
-            (Kernels::best(), false),
+            (Kernels::best(&Serial), false),
             (parallel(portable), true),
-            (parallel(Kernels::best()), true),
+            (parallel(Kernels::best(&Serial)), true),
         ] {
             let out = run(kernels, threads);
             assert!(

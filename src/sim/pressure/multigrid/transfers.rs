@@ -1,7 +1,8 @@
 //! Between levels: bilinear prolongation and its transpose, restriction (McAdams et al. 2010).
 
-use super::{FLUID, Level, SOLID, parent};
-use crate::sim::parallel::Executor;
+use super::smooth::{Kernels, Shared, parallel};
+use super::{FLUID, Level, PIECES, SOLID, parent};
+use crate::sim::parallel::{Executor, Job, chunk_bounds};
 
 /// The bilinear weights of fine index `i` on its parent and on the coarse neighbour on its side.
 #[inline]
@@ -66,29 +67,96 @@ pub(super) fn links(fine: &mut Level, coarse: &Level) {
 }
 
 /// `b_coarse ← Pᵀ·r_fine` over the coarse fluid cells.
-pub(super) fn restrict(fine: &Level, coarse: &mut Level) {
-    coarse.b.fill(0.0);
-    for (&c, at) in fine.cells.iter().zip(&fine.links) {
-        let v = fine.r[c as usize];
-        for (&k, w) in at.iter().zip(WEIGHTS) {
-            coarse.b[k as usize] += w * v;
+///
+/// Each coarse cell sums its fine cells' shares in fine-cell order. On several threads the
+/// coarse rows are cut into bands; a band's job goes through the fine rows that reach it (fine
+/// row `j` reaches coarse rows `j/2 ..= j/2 + 2`, see [`side`]), in the same order, and adds only
+/// into its own rows, so every sum is formed as on one thread.
+pub(super) fn restrict(fine: &Level, coarse: &mut Level, exec: &impl Executor) {
+    if !parallel(fine, exec, Kernels::best(exec)) {
+        coarse.b.fill(0.0);
+        for (&c, at) in fine.cells.iter().zip(&fine.links) {
+            let v = fine.r[c as usize];
+            for (&k, w) in at.iter().zip(WEIGHTS) {
+                coarse.b[k as usize] += w * v;
+            }
         }
-    }
-    for (b, &k) in coarse.b.iter_mut().zip(&coarse.kind) {
-        if k != FLUID {
-            *b = 0.0;
+        for (b, &k) in coarse.b.iter_mut().zip(&coarse.kind) {
+            if k != FLUID {
+                *b = 0.0;
+            }
         }
+        return;
     }
+    let (fnx, fny, cnx) = (fine.nx, fine.ny, coarse.nx);
+    let per = coarse.ny.div_ceil(PIECES);
+    let kind = &coarse.kind[..];
+    let jobs: Vec<Job> = coarse
+        .b
+        .chunks_mut(per * cnx)
+        .enumerate()
+        .map(|(band, out)| {
+            Box::new(move || {
+                let lo = band * per * cnx;
+                let hi = lo + out.len();
+                let (r0, r1) = (band * per, band * per + out.len() / cnx);
+                let (j0, j1) = ((2 * r0).saturating_sub(4), (2 * r1).min(fny));
+                let a = fine.cells.partition_point(|&c| (c as usize) < j0 * fnx);
+                let b = fine.cells.partition_point(|&c| (c as usize) < j1 * fnx);
+                out.fill(0.0);
+                for (&c, at) in fine.cells[a..b].iter().zip(&fine.links[a..b]) {
+                    let v = fine.r[c as usize];
+                    for (&k, w) in at.iter().zip(WEIGHTS) {
+                        let k = k as usize;
+                        if (lo..hi).contains(&k) {
+                            out[k - lo] += w * v;
+                        }
+                    }
+                }
+                for (b, &k) in out.iter_mut().zip(&kind[lo..hi]) {
+                    if k != FLUID {
+                        *b = 0.0;
+                    }
+                }
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
 }
 
-/// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid).
-pub(super) fn prolong(coarse: &Level, fine: &mut Level, _exec: &impl Executor) {
-    let xc = &coarse.x;
-    for (&c, at) in fine.cells.iter().zip(&fine.links) {
-        let at = at.map(|k| k as usize);
-        fine.x[c as usize] += WEIGHTS[0] * xc[at[0]]
-            + WEIGHTS[1] * xc[at[1]]
-            + WEIGHTS[2] * xc[at[2]]
-            + WEIGHTS[3] * xc[at[3]];
+/// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid), in
+/// chunks of fine cells on several threads.
+pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
+    let xc = &coarse.x[..];
+    let add = |cells: &[u32], links: &[[u32; 4]], x: Shared, n: usize| {
+        for (&c, at) in cells.iter().zip(links) {
+            let at = at.map(|k| k as usize);
+            let v = WEIGHTS[0] * xc[at[0]]
+                + WEIGHTS[1] * xc[at[1]]
+                + WEIGHTS[2] * xc[at[2]]
+                + WEIGHTS[3] * xc[at[3]];
+            let c = c as usize;
+            assert!(c < n);
+            // SAFETY: `c` is inside `x` (asserted), and the fluid cells are distinct, so no
+            // other job writes or reads this cell of `x` during the call.
+            unsafe { *x.ptr().add(c) += v };
+        }
+    };
+    let n = fine.x.len();
+    let x = Shared(fine.x.as_mut_ptr());
+    let (cells, links) = (&fine.cells[..], &fine.links[..]);
+    if !parallel(fine, exec, Kernels::best(exec)) {
+        add(cells, links, x, n);
+        return;
     }
+    let bounds = chunk_bounds(cells.len());
+    let add = &add;
+    let jobs: Vec<Job> = bounds
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            Box::new(move || add(&cells[a..b], &links[a..b], x, n)) as Job
+        })
+        .collect();
+    exec.run(jobs);
 }

@@ -1,0 +1,329 @@
+//! A team of helper threads that wait for work by spinning: an [`Executor`] for kernels too short
+//! for a task pool.
+//!
+//! The pressure solve runs dozens of kernels a projection that take 10–50 µs each on one core (a
+//! half-sweep of the finest multigrid level, a CG vector update). A task pool's threads sleep
+//! between jobs, and waking one costs a system call and a scheduling delay of the same order as
+//! the kernel, so the solve ran on one core. A [`Team`]'s helpers instead spin on an epoch counter
+//! for a short while after each batch ([`SPIN`]), so a batch posted meanwhile starts on every
+//! core within a cache-line transfer; only after a longer pause do they sleep on a condition
+//! variable, so an idle sandbox does not burn its cores.
+//!
+//! The cut of a stage into jobs never depends on who runs them (see [`crate::sim::parallel`]),
+//! so a team gives the same bits as [`crate::sim::parallel::Serial`]. Jobs are claimed one at a
+//! time from a shared queue, so a helper that arrives late, or never, only leaves more for the
+//! others: the calling thread runs whatever is left.
+
+use crate::sim::parallel::{Executor, Job};
+use std::any::Any;
+use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// How long a helper keeps spinning for the next batch before it sleeps: longer than the gaps
+/// inside a projection (the coarse multigrid levels, about 0.1 ms), short enough that the
+/// stages around it, which use the task pool's threads, lose at most this much of a core.
+pub const SPIN: Duration = Duration::from_micros(200);
+
+/// A batch of jobs with their borrows' lifetime erased (see [`Team::run`]).
+type Batch = Vec<Job<'static>>;
+
+/// What the caller and the helpers share.
+#[derive(Default)]
+struct Shared {
+    /// Jobs not yet claimed.
+    queue: Mutex<Batch>,
+    /// Jobs not yet finished; the caller returns when it reaches zero.
+    pending: AtomicUsize,
+    /// Counts the batches posted, so that a spinning helper sees a new one.
+    epoch: AtomicU64,
+    /// Helpers asleep on `wake` (or about to be).
+    sleepers: AtomicUsize,
+    /// Guards the sleep, so that a wake-up between a helper's last look and its wait is not lost.
+    sleep: Mutex<()>,
+    wake: Condvar,
+    /// Set when the team is dropped.
+    quit: AtomicBool,
+    /// The first panic a helper caught in a job, raised again on the caller's thread.
+    panic: Mutex<Option<Box<dyn Any + Send>>>,
+}
+
+/// Locks `m`, ignoring poisoning: every critical section here leaves its data consistent.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+impl Shared {
+    /// Claims one job of the current batch, if any is left.
+    fn claim(&self) -> Option<Job<'static>> {
+        lock(&self.queue).pop()
+    }
+
+    /// Runs jobs until the queue is empty, catching a panic so that `pending` still counts down.
+    fn work(&self) {
+        while let Some(job) = self.claim() {
+            if let Err(payload) = catch_unwind(AssertUnwindSafe(job)) {
+                lock(&self.panic).get_or_insert(payload);
+            }
+            // The job and its borrows are dropped by now.
+            self.pending.fetch_sub(1, Ordering::Release);
+        }
+    }
+
+    /// A helper's life: wait for a batch, help with it, repeat until the team is dropped.
+    fn help(&self) {
+        let mut seen = self.epoch.load(Ordering::Acquire);
+        loop {
+            let since = Instant::now();
+            let mut spins = 0u32;
+            loop {
+                let now = self.epoch.load(Ordering::Acquire);
+                if now != seen {
+                    seen = now;
+                    break;
+                }
+                std::hint::spin_loop();
+                spins = spins.wrapping_add(1);
+                // Every 64 spins (about a microsecond) the clock is read, and the core is
+                // offered to any thread waiting for it (the caller itself, where the scheduler
+                // put both on one core).
+                if spins.is_multiple_of(64) {
+                    if since.elapsed() >= SPIN {
+                        seen = self.sleep_until_after(seen);
+                        break;
+                    }
+                    std::thread::yield_now();
+                }
+            }
+            if self.quit.load(Ordering::Acquire) {
+                return;
+            }
+            self.work();
+        }
+    }
+
+    /// Sleeps until the epoch moves past `seen` (or the team quits); returns the new epoch.
+    fn sleep_until_after(&self, seen: u64) -> u64 {
+        let mut guard = lock(&self.sleep);
+        // Counted before the last look at the epoch (both sequentially consistent): either that
+        // look sees the new batch, or the caller, who bumps the epoch before reading `sleepers`,
+        // sees this sleeper and notifies under the same lock.
+        self.sleepers.fetch_add(1, Ordering::SeqCst);
+        let mut now = self.epoch.load(Ordering::SeqCst);
+        while now == seen && !self.quit.load(Ordering::SeqCst) {
+            guard = self
+                .wake
+                .wait(guard)
+                .unwrap_or_else(PoisonError::into_inner);
+            now = self.epoch.load(Ordering::SeqCst);
+        }
+        self.sleepers.fetch_sub(1, Ordering::SeqCst);
+        now
+    }
+
+    /// Tells the helpers a batch is posted, waking any that sleep.
+    fn announce(&self) {
+        self.epoch.fetch_add(1, Ordering::SeqCst);
+        if self.sleepers.load(Ordering::SeqCst) > 0 {
+            let _guard = lock(&self.sleep);
+            self.wake.notify_all();
+        }
+    }
+}
+
+/// The calling thread and `threads − 1` helper threads, which run each batch of jobs together.
+///
+/// A job must not post a batch to the same team (it would wait for itself).
+pub struct Team {
+    shared: Arc<Shared>,
+    helpers: Vec<JoinHandle<()>>,
+    /// Serialises callers: one batch at a time.
+    running: Mutex<()>,
+}
+
+impl std::fmt::Debug for Team {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Team")
+            .field("threads", &self.threads())
+            .finish()
+    }
+}
+
+impl Team {
+    /// A team of `threads` (at least one: the caller); helpers that cannot be spawned are left
+    /// out, which only makes the team smaller.
+    pub fn new(threads: usize) -> Self {
+        let shared = Arc::new(Shared::default());
+        let helpers = (1..threads.max(1))
+            .filter_map(|k| {
+                let shared = Arc::clone(&shared);
+                std::thread::Builder::new()
+                    .name(format!("flipbox team {k}"))
+                    .spawn(move || shared.help())
+                    .ok()
+            })
+            .collect();
+        Self {
+            shared,
+            helpers,
+            running: Mutex::new(()),
+        }
+    }
+}
+
+impl Executor for Team {
+    fn run<'a>(&self, jobs: Vec<Job<'a>>) {
+        if jobs.len() <= 1 || self.helpers.is_empty() {
+            jobs.into_iter().for_each(|job| job());
+            return;
+        }
+        let _one_batch = lock(&self.running);
+        let n = jobs.len();
+        // SAFETY: only the lifetime changes. Every job is run and dropped before this function
+        // returns: `pending` counts a job down only after it finished (or panicked), and the
+        // loop below returns only when `pending` is zero, so no borrow outlives `'a`.
+        let jobs: Batch = unsafe { std::mem::transmute::<Vec<Job<'a>>, Batch>(jobs) };
+        {
+            let mut queue = lock(&self.shared.queue);
+            debug_assert!(queue.is_empty());
+            self.shared.pending.store(n, Ordering::Relaxed);
+            *queue = jobs;
+        }
+        self.shared.announce();
+        // The caller helps (a panic in its jobs is caught like a helper's), then waits for the
+        // jobs the helpers claimed.
+        self.shared.work();
+        let mut spins = 0u32;
+        while self.shared.pending.load(Ordering::Acquire) != 0 {
+            std::hint::spin_loop();
+            spins = spins.wrapping_add(1);
+            // A helper descheduled mid-job: let it have the core.
+            if spins.is_multiple_of(64) {
+                std::thread::yield_now();
+            }
+        }
+        let caught = lock(&self.shared.panic).take();
+        if let Some(payload) = caught {
+            resume_unwind(payload);
+        }
+    }
+
+    fn threads(&self) -> usize {
+        self.helpers.len() + 1
+    }
+
+    fn fine_grained(&self) -> bool {
+        true
+    }
+}
+
+impl Drop for Team {
+    fn drop(&mut self) {
+        self.shared.quit.store(true, Ordering::SeqCst);
+        {
+            let _guard = lock(&self.shared.sleep);
+            self.shared.epoch.fetch_add(1, Ordering::SeqCst);
+            self.shared.wake.notify_all();
+        }
+        for helper in self.helpers.drain(..) {
+            let _ = helper.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicU32;
+
+    /// Runs `n` jobs that each add their index into `slots`; returns the slots.
+    fn batch(team: &Team, n: usize) -> Vec<u32> {
+        let slots: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+        let jobs: Vec<Job> = slots
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                Box::new(move || {
+                    s.fetch_add(k as u32 + 1, Ordering::Relaxed);
+                }) as Job
+            })
+            .collect();
+        team.run(jobs);
+        slots.into_iter().map(AtomicU32::into_inner).collect()
+    }
+
+    #[test]
+    fn every_job_of_every_batch_runs_exactly_once() {
+        let team = Team::new(3);
+        assert_eq!(team.threads(), 3);
+        for round in 0..20_000 {
+            let n = 1 + round % 9;
+            let got = batch(&team, n);
+            let want: Vec<u32> = (1..=n as u32).collect();
+            assert_eq!(got, want, "round {round}");
+        }
+    }
+
+    #[test]
+    fn sleeping_helpers_wake_for_a_batch_that_needs_two_threads() {
+        let team = Team::new(2);
+        for _ in 0..3 {
+            // Long enough for the helper to stop spinning and sleep.
+            std::thread::sleep(SPIN * 20);
+            let (a, b) = (AtomicBool::new(false), AtomicBool::new(false));
+            let met = AtomicUsize::new(0);
+            // Each job waits for the other to start: only two threads at once finish both.
+            let meet = |mine: &AtomicBool, other: &AtomicBool| {
+                mine.store(true, Ordering::SeqCst);
+                let t = Instant::now();
+                while !other.load(Ordering::SeqCst) && t.elapsed() < Duration::from_secs(10) {
+                    std::hint::spin_loop();
+                }
+                if other.load(Ordering::SeqCst) {
+                    met.fetch_add(1, Ordering::SeqCst);
+                }
+            };
+            team.run(vec![Box::new(|| meet(&a, &b)), Box::new(|| meet(&b, &a))]);
+            assert_eq!(met.load(Ordering::SeqCst), 2, "the helper never joined in");
+        }
+    }
+
+    #[test]
+    fn a_panic_in_a_job_reaches_the_caller_and_the_team_goes_on() {
+        let team = Team::new(2);
+        for _ in 0..50 {
+            let done = AtomicUsize::new(0);
+            let result = catch_unwind(AssertUnwindSafe(|| {
+                let mut jobs: Vec<Job> = (0..7)
+                    .map(|_| {
+                        Box::new(|| {
+                            done.fetch_add(1, Ordering::SeqCst);
+                        }) as Job
+                    })
+                    .collect();
+                jobs.insert(3, Box::new(|| panic!("job failed")));
+                team.run(jobs);
+            }));
+            let payload = result.expect_err("the panic was swallowed");
+            assert_eq!(payload.downcast_ref::<&str>(), Some(&"job failed"));
+            // The other jobs still ran, and none is left over for the next batch.
+            assert_eq!(done.load(Ordering::SeqCst), 7);
+            assert_eq!(batch(&team, 4), vec![1, 2, 3, 4]);
+        }
+    }
+
+    #[test]
+    fn a_team_of_one_runs_on_the_caller() {
+        let team = Team::new(1);
+        assert_eq!(team.threads(), 1);
+        let caller = std::thread::current().id();
+        let ran_on = Mutex::new(Vec::new());
+        let jobs: Vec<Job> = (0..4)
+            .map(|_| Box::new(|| lock(&ran_on).push(std::thread::current().id())) as Job)
+            .collect();
+        team.run(jobs);
+        assert_eq!(*lock(&ran_on), vec![caller; 4]);
+    }
+}
