@@ -10,9 +10,11 @@
 //! variable, so an idle sandbox does not burn its cores.
 //!
 //! The cut of a stage into jobs never depends on who runs them (see [`crate::sim::parallel`]),
-//! so a team gives the same bits as [`crate::sim::parallel::Serial`]. Jobs are claimed one at a
-//! time from a shared queue, so a helper that arrives late, or never, only leaves more for the
-//! others: the calling thread runs whatever is left.
+//! so a team gives the same bits as [`crate::sim::parallel::Serial`]. Each thread first claims
+//! the jobs of its own share of the batch (thread `t` of `T` starts at job `t·n/T`), so that
+//! from one kernel to the next it works on the same part of the grid, which stays in its core's
+//! cache; then it takes what others left. A helper that arrives late, or never, only leaves
+//! more for the others: the calling thread runs whatever is left.
 
 use crate::sim::parallel::{Executor, Job};
 use std::any::Any;
@@ -27,14 +29,17 @@ use std::time::{Duration, Instant};
 /// stages around it, which use the task pool's threads, lose at most this much of a core.
 pub const SPIN: Duration = Duration::from_micros(200);
 
-/// A batch of jobs with their borrows' lifetime erased (see [`Team::run`]).
-type Batch = Vec<Job<'static>>;
+/// A batch of jobs with their borrows' lifetime erased (see [`Team::run`]); a claimed job's slot
+/// is empty.
+type Batch = Vec<Option<Job<'static>>>;
 
 /// What the caller and the helpers share.
 #[derive(Default)]
 struct Shared {
-    /// Jobs not yet claimed.
+    /// The jobs of the current batch not yet claimed.
     queue: Mutex<Batch>,
+    /// The calling thread and the helpers.
+    threads: usize,
     /// Jobs not yet finished; the caller returns when it reaches zero.
     pending: AtomicUsize,
     /// Counts the batches posted, so that a spinning helper sees a new one.
@@ -56,14 +61,18 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Shared {
-    /// Claims one job of the current batch, if any is left.
-    fn claim(&self) -> Option<Job<'static>> {
-        lock(&self.queue).pop()
+    /// Claims, for thread `me`, the first job left from the start of its share onwards.
+    fn claim(&self, me: usize) -> Option<Job<'static>> {
+        let mut queue = lock(&self.queue);
+        let n = queue.len();
+        let start = me * n / self.threads;
+        (0..n).find_map(|d| queue[(start + d) % n].take())
     }
 
-    /// Runs jobs until the queue is empty, catching a panic so that `pending` still counts down.
-    fn work(&self) {
-        while let Some(job) = self.claim() {
+    /// Runs jobs for thread `me` until none is left, catching a panic so that `pending` still
+    /// counts down.
+    fn work(&self, me: usize) {
+        while let Some(job) = self.claim(me) {
             if let Err(payload) = catch_unwind(AssertUnwindSafe(job)) {
                 lock(&self.panic).get_or_insert(payload);
             }
@@ -72,8 +81,8 @@ impl Shared {
         }
     }
 
-    /// A helper's life: wait for a batch, help with it, repeat until the team is dropped.
-    fn help(&self) {
+    /// Helper `me`'s life: wait for a batch, help with it, repeat until the team is dropped.
+    fn help(&self, me: usize) {
         let mut seen = self.epoch.load(Ordering::Acquire);
         loop {
             let since = Instant::now();
@@ -100,7 +109,7 @@ impl Shared {
             if self.quit.load(Ordering::Acquire) {
                 return;
             }
-            self.work();
+            self.work(me);
         }
     }
 
@@ -155,13 +164,16 @@ impl Team {
     /// A team of `threads` (at least one: the caller); helpers that cannot be spawned are left
     /// out, which only makes the team smaller.
     pub fn new(threads: usize) -> Self {
-        let shared = Arc::new(Shared::default());
+        let shared = Arc::new(Shared {
+            threads: threads.max(1),
+            ..Shared::default()
+        });
         let helpers = (1..threads.max(1))
             .filter_map(|k| {
                 let shared = Arc::clone(&shared);
                 std::thread::Builder::new()
                     .name(format!("flipbox team {k}"))
-                    .spawn(move || shared.help())
+                    .spawn(move || shared.help(k))
                     .ok()
             })
             .collect();
@@ -184,17 +196,17 @@ impl Executor for Team {
         // SAFETY: only the lifetime changes. Every job is run and dropped before this function
         // returns: `pending` counts a job down only after it finished (or panicked), and the
         // loop below returns only when `pending` is zero, so no borrow outlives `'a`.
-        let jobs: Batch = unsafe { std::mem::transmute::<Vec<Job<'a>>, Batch>(jobs) };
+        let jobs = unsafe { std::mem::transmute::<Vec<Job<'a>>, Vec<Job<'static>>>(jobs) };
         {
             let mut queue = lock(&self.shared.queue);
-            debug_assert!(queue.is_empty());
+            debug_assert!(queue.iter().all(Option::is_none));
             self.shared.pending.store(n, Ordering::Relaxed);
-            *queue = jobs;
+            *queue = jobs.into_iter().map(Some).collect();
         }
         self.shared.announce();
         // The caller helps (a panic in its jobs is caught like a helper's), then waits for the
         // jobs the helpers claimed.
-        self.shared.work();
+        self.shared.work(0);
         let mut spins = 0u32;
         while self.shared.pending.load(Ordering::Acquire) != 0 {
             std::hint::spin_loop();
