@@ -28,6 +28,7 @@ mod transfers;
 
 use super::PressureSystem;
 use crate::sim::CellType;
+use crate::sim::cpu::avx2_twins;
 use crate::sim::parallel::Executor;
 use smooth::{residual, sweep};
 use transfers::{prolong, restrict};
@@ -118,45 +119,40 @@ impl Level {
         for v in [&mut self.b, &mut self.r] {
             v.resize(n, 0.0);
         }
-        // `CellType` is `Fluid, Air, Solid` as 0, 1, 2, so its flag is one shifted by it; a
-        // fluid cell without an equation (walled in) counts as solid.
-        const _: () = assert!(
-            CellType::Fluid as u8 == 0 && CellType::Air as u8 == 1 && CellType::Solid as u8 == 2
-        );
         // The stencil is kept at the fluid cells only, whatever the system holds elsewhere.
         self.diag.resize(n, 0.0);
         self.inv_diag.resize(n, 0.0);
-        let given = cell_type
-            .iter()
-            .zip(system.diag.iter().zip(&system.inv_diag));
-        let level = self
-            .kind
-            .iter_mut()
-            .zip(self.diag.iter_mut().zip(&mut self.inv_diag));
-        for ((k, (diag, inv)), (&t, (&d, &i))) in level.zip(given) {
-            let flag = 1u8 << (t as u8 & 3).min(2);
-            let fluid = flag == FLUID && d > 0.0;
-            *k = if flag == FLUID && !fluid { SOLID } else { flag };
-            *diag = if fluid { d } else { 0.0 };
-            *inv = if fluid { i } else { 0.0 };
-        }
+        fine_stencil(
+            &mut self.kind,
+            &mut self.diag,
+            &mut self.inv_diag,
+            cell_type,
+            &system.diag,
+            &system.inv_diag,
+        );
         self.cells.clear();
+        self.cells.reserve(fluid_cells.len());
         self.spans.clear();
         self.spans.resize(ny, [0, 0]);
-        let (mut row, mut row_end) = (0, nx);
+        // The current row and its span so far, kept in registers and stored when the row ends.
+        let (mut row, mut row_start, mut row_end) = (0, 0, nx);
+        let (mut lo, mut hi) = (0u32, 0u32);
         for &c in fluid_cells {
             let c = c as usize;
             if c >= n || self.kind[c] != FLUID {
                 continue;
             }
-            while c >= row_end {
-                row += 1;
-                row_end += nx;
+            if c >= row_end {
+                self.spans[row] = [lo, hi];
+                row = c / nx;
+                row_start = row * nx;
+                row_end = row_start + nx;
+                (lo, hi) = (0, 0);
             }
             // In index order, as the grid collects them (a cell behind the current row would
             // otherwise be lost).
-            assert!(c >= row * nx, "fluid cells out of index order at {c}");
-            let (i, j) = (c - row * nx, row);
+            assert!(c >= row_start, "fluid cells out of index order at {c}");
+            let (i, j) = (c - row_start, row);
             // The level's ring stays solid (stencils need no bounds checks).
             if i == 0 || j == 0 || i + 1 >= nx || j + 1 >= ny {
                 self.kind[c] = SOLID;
@@ -165,54 +161,62 @@ impl Level {
                 continue;
             }
             self.cells.push(c as u32);
-            let span = &mut self.spans[j];
-            if span[0] == span[1] {
-                *span = [i as u32, i as u32 + 1];
-            } else {
-                span[1] = i as u32 + 1;
+            if lo == hi {
+                lo = i as u32;
             }
+            hi = i as u32 + 1;
         }
+        self.spans[row] = [lo, hi];
         self.span_cells = self.spans.iter().map(|&[lo, hi]| (hi - lo) as usize).sum();
     }
 
     /// Builds the stencil (counted from the open neighbours), the fluid cell list and the row
     /// spans from `kind`.
+    ///
+    /// Two passes a row: the stencil, with selects only so that it vectorises; then the fluid
+    /// cells, each written to the list and the list advanced by one only if it has an
+    /// equation, so that a fluid cell next to air or solid costs no mispredicted branch.
     fn build_stencil(&mut self) {
-        // `1 / n` for the neighbour counts a re-discretised level can have: the quotients the
-        // division would give, without its latency in the loop.
-        const INV: [f32; 5] = [0.0, 1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0];
-        let nx = self.nx;
+        let (nx, ny) = (self.nx, self.ny);
         self.cells.clear();
+        self.cells.resize(nx * ny, 0);
+        let mut len = 0;
         self.spans.clear();
-        self.spans.resize(self.ny, [0, 0]);
+        self.spans.resize(ny, [0, 0]);
         self.span_cells = 0;
-        for j in 1..self.ny - 1 {
-            let (mut lo, mut hi) = (0, 0);
+        for j in 1..ny - 1 {
             let row = j * nx;
+            let (up, mid, down) = (
+                &self.kind[row - nx..row],
+                &self.kind[row..row + nx],
+                &self.kind[row + nx..row + 2 * nx],
+            );
+            coarse_stencil(
+                up,
+                mid,
+                down,
+                &mut self.diag[row..row + nx],
+                &mut self.inv_diag[row..row + nx],
+            );
+            let (mut lo, mut hi) = (nx, 0);
             for i in 1..nx - 1 {
                 let c = row + i;
-                if self.kind[c] != FLUID {
-                    continue;
-                }
-                let k = &self.kind;
-                let open = |k: u8| (k != SOLID) as usize;
-                let count = open(k[c - 1]) + open(k[c + 1]) + open(k[c - nx]) + open(k[c + nx]);
-                if count == 0 {
+                let equation = self.diag[c] > 0.0;
+                if !equation && self.kind[c] == FLUID {
                     // Walled in on all sides: no equation.
                     self.kind[c] = SOLID;
-                    continue;
                 }
-                self.diag[c] = count as f32;
-                self.inv_diag[c] = INV[count];
-                self.cells.push(c as u32);
-                if lo == hi {
-                    lo = i;
-                }
-                hi = i + 1;
+                self.cells[len] = c as u32;
+                len += equation as usize;
+                lo = if equation { lo.min(i) } else { lo };
+                hi = if equation { i + 1 } else { hi };
             }
-            self.spans[j] = [lo as u32, hi as u32];
-            self.span_cells += hi - lo;
+            if hi > 0 {
+                self.spans[j] = [lo as u32, hi as u32];
+                self.span_cells += hi - lo;
+            }
         }
+        self.cells.truncate(len);
         // A dilation of the solid cells by one, along the rows and then across them (the ring
         // is solid, so the first and last cells and rows need no neighbours).
         let n = nx * self.ny;
@@ -228,6 +232,78 @@ impl Level {
             self.near_solid[c] = along[c - nx] | along[c] | along[c + nx];
         }
     }
+}
+
+/// A coarse level's stencil along the inner cells of one row (`mid`, between rows `up` and
+/// `down`): the count of open neighbours at a fluid cell that has any, zero elsewhere.
+///
+/// `1 / count` is a division, which vectorises; its quotients are the correctly rounded ones a
+/// table of `1/1 … 1/4` would hold.
+#[inline(always)]
+fn coarse_stencil_body(up: &[u8], mid: &[u8], down: &[u8], diag: &mut [f32], inv_diag: &mut [f32]) {
+    let n = mid.len();
+    let (up, down, diag, inv_diag) = (&up[..n], &down[..n], &mut diag[..n], &mut inv_diag[..n]);
+    for i in 1..n - 1 {
+        let open = |k: u8| (k != SOLID) as u32;
+        let count = open(mid[i - 1]) + open(mid[i + 1]) + open(up[i]) + open(down[i]);
+        let equation = mid[i] == FLUID && count > 0;
+        let count = count as f32;
+        diag[i] = if equation { count } else { 0.0 };
+        inv_diag[i] = if equation { 1.0 / count } else { 0.0 };
+    }
+}
+
+/// The finest level's kind and stencil at every cell: the system's at fluid cells with an
+/// equation; a fluid cell without one (walled in) counts as solid.
+///
+/// Written with selects only, over plain slices, so that the loop vectorises.
+#[inline(always)]
+fn fine_stencil_body(
+    kind: &mut [u8],
+    diag: &mut [f32],
+    inv_diag: &mut [f32],
+    cell_type: &[CellType],
+    system_diag: &[f32],
+    system_inv: &[f32],
+) {
+    let n = kind.len();
+    let (diag, inv_diag) = (&mut diag[..n], &mut inv_diag[..n]);
+    let (cell_type, system_diag, system_inv) =
+        (&cell_type[..n], &system_diag[..n], &system_inv[..n]);
+    for c in 0..n {
+        let (t, d, i) = (cell_type[c], system_diag[c], system_inv[c]);
+        let fluid = t == CellType::Fluid && d > 0.0;
+        kind[c] = if fluid {
+            FLUID
+        } else if t == CellType::Air {
+            AIR
+        } else {
+            SOLID
+        };
+        diag[c] = if fluid { d } else { 0.0 };
+        inv_diag[c] = if fluid { i } else { 0.0 };
+    }
+}
+
+avx2_twins! {
+    /// [`coarse_stencil_body`], eight cells at a time where the CPU has AVX2.
+    fn coarse_stencil / coarse_stencil_avx2 = coarse_stencil_body(
+        up: &[u8],
+        mid: &[u8],
+        down: &[u8],
+        diag: &mut [f32],
+        inv_diag: &mut [f32]
+    );
+
+    /// [`fine_stencil_body`], eight cells at a time where the CPU has AVX2.
+    fn fine_stencil / fine_stencil_avx2 = fine_stencil_body(
+        kind: &mut [u8],
+        diag: &mut [f32],
+        inv_diag: &mut [f32],
+        cell_type: &[CellType],
+        system_diag: &[f32],
+        system_inv: &[f32]
+    );
 }
 
 /// The level hierarchy, rebuilt every projection and reused between them.
