@@ -552,6 +552,97 @@ mod tests {
     }
 
     #[test]
+    fn every_level_counts_its_open_neighbours_and_lists_its_fluid_in_row_spans() {
+        let (nx, ny) = (97, 71);
+        let (mut system, mut types) = pool(nx, ny, 50);
+        // A solid block, a walled-in fluid cell beside it and scattered air inside the water.
+        for j in 10..22 {
+            for i in 30..45 {
+                types[i + j * nx] = CellType::Solid;
+            }
+        }
+        types[45 + 30 * nx] = CellType::Solid;
+        types[47 + 30 * nx] = CellType::Solid;
+        types[46 + 29 * nx] = CellType::Solid;
+        types[46 + 31 * nx] = CellType::Solid;
+        for k in 0..25 {
+            types[(7 + k * 13) % (nx - 2) + 1 + (5 + k % 40) * nx] = CellType::Air;
+        }
+        for c in 0..nx * ny {
+            system.diag[c] = 0.0;
+            if types[c] == CellType::Fluid {
+                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
+                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+            }
+            system.inv_diag[c] = if system.diag[c] > 0.0 {
+                1.0 / system.diag[c]
+            } else {
+                0.0
+            };
+        }
+        assert_eq!(
+            system.diag[46 + 30 * nx],
+            0.0,
+            "the walled-in cell has no equation"
+        );
+        let mut mg = Multigrid::default();
+        mg.build(&system, &types, &fluid_of(&system), ny);
+        assert!(mg.depth() >= 3, "{} levels", mg.depth());
+        let fine = &mg.levels[0];
+        assert_eq!(
+            fine.kind[46 + 30 * nx],
+            SOLID,
+            "a walled-in cell counts as solid"
+        );
+        for (l, level) in mg.levels[..mg.depth()].iter().enumerate() {
+            let nx = level.nx;
+            let mut cells = Vec::new();
+            for c in 0..level.kind.len() {
+                let (i, j) = (c % nx, c / nx);
+                let inner = i > 0 && j > 0 && i + 1 < nx && j + 1 < level.ny;
+                if level.kind[c] != FLUID {
+                    assert_eq!(
+                        (level.diag[c], level.inv_diag[c]),
+                        (0.0, 0.0),
+                        "level {l} cell {c}"
+                    );
+                    continue;
+                }
+                assert!(inner, "level {l}: fluid on the ring at {c}");
+                cells.push(c as u32);
+                let open = |k: usize| (level.kind[k] != SOLID) as u32 as f32;
+                let count = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+                if l == 0 {
+                    // The finest level is the system itself.
+                    assert_eq!(level.diag[c], system.diag[c], "level 0 cell {c}");
+                } else {
+                    assert_eq!(level.diag[c], count, "level {l} cell {c}");
+                }
+                assert!(count > 0.0, "level {l}: fluid cell {c} is walled in");
+                assert_eq!(level.inv_diag[c], 1.0 / level.diag[c], "level {l} cell {c}");
+            }
+            assert_eq!(level.cells, cells, "level {l}: fluid list");
+            // Each row's span runs from its first fluid cell to just past its last.
+            let mut span_cells = 0;
+            for (j, &[lo, hi]) in level.spans.iter().enumerate() {
+                let row: Vec<usize> = cells
+                    .iter()
+                    .map(|&c| c as usize)
+                    .filter(|c| c / nx == j)
+                    .map(|c| c % nx)
+                    .collect();
+                let want = match (row.first(), row.last()) {
+                    (Some(&a), Some(&b)) => [a as u32, b as u32 + 1],
+                    _ => [lo, lo],
+                };
+                assert_eq!([lo, hi], want, "level {l} row {j}");
+                span_cells += (hi - lo) as usize;
+            }
+            assert_eq!(level.span_cells, span_cells, "level {l}");
+        }
+    }
+
+    #[test]
     fn v_cycles_converge_at_the_same_rate_at_any_resolution() {
         // As a stationary iteration x ← x + M(b − Ax), each V-cycle should cut the residual by a
         // factor that does not grow with the grid (Gauss–Seidel alone slows down as 1/N²).
