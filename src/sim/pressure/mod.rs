@@ -19,7 +19,7 @@ pub mod multigrid;
 pub mod pcg;
 pub mod sor;
 
-use super::parallel::Executor;
+use super::parallel::{Executor, Job, chunk_bounds};
 use super::{CellType, FluidParams, MacGrid, PressureSolver};
 
 /// The Poisson system of one projection, stored per cell (zero outside the fluid).
@@ -216,7 +216,7 @@ pub fn project(
             (out.iterations, out.residual)
         }
     };
-    apply_pressure_gradient(grid, sub_cell);
+    apply_pressure_gradient(grid, sub_cell, exec);
 
     // The divergence error left behind, in 1/s.
     let (mut max, mut sum2) = (0.0f32, 0.0f64);
@@ -268,38 +268,94 @@ fn surface_fraction_of(relative_density: f32, air_density: f32, rest: f32) -> f3
     theta.clamp(MIN_SURFACE_FRACTION, 1.0)
 }
 
+/// Fluid cells from which the pressure gradient is cut into chunks for an executor whose
+/// batches start within a microsecond ([`Executor::fine_grained`]); a task pool never gets it
+/// (the pass takes about 0.1 ms at res 200).
+const GRADIENT_PARALLEL_FLUID: usize = 8_192;
+
+/// A face-velocity vector that the gradient's chunks write at disjoint faces.
+#[derive(Clone, Copy)]
+struct Faces(*mut f32);
+
+// SAFETY: each face is written by one fluid cell only (see `apply_pressure_gradient`), and each
+// fluid cell belongs to one chunk.
+unsafe impl Send for Faces {}
+unsafe impl Sync for Faces {}
+
+impl Faces {
+    /// The start of the vector (a method, so closures capture the whole `Faces`).
+    fn ptr(self) -> *mut f32 {
+        self.0
+    }
+}
+
 /// `u −= ∇p` on every face between a fluid cell and a non-solid neighbour (through the ghost
 /// pressure on faces to air when `sub_cell`).
-fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool) {
+///
+/// Every face gets one update, from one cell: a fluid cell updates its left and lower faces
+/// unless they are solid, and its right and upper faces where they lead to air (a face between
+/// two fluid cells is the upper cell's or the right cell's). So the fluid cells can be cut into
+/// chunks that run at once, with the same result.
+fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool, exec: &impl Executor) {
     let nx = grid.nx;
-    let to_air = |grid: &MacGrid, c: usize, n: usize, p: f32| {
-        if sub_cell {
-            p / surface_fraction(grid, c, n)
+    let rest = grid.rest_density;
+    let ghost = sub_cell && rest > 0.0;
+    let (n_u, n_v) = (grid.u.len(), grid.v.len());
+    let (u, v) = (Faces(grid.u.as_mut_ptr()), Faces(grid.v.as_mut_ptr()));
+    let (pressure, t, density) = (&grid.pressure[..], &grid.cell_type[..], &grid.density[..]);
+    let n = t.len();
+    assert!(pressure.len() == n && density.len() == n && n_u >= n && n_v >= n);
+    let to_air = |c: usize, a: usize, p: f32| {
+        if ghost {
+            p / surface_fraction_of(density[c] / rest, density[a], rest)
         } else {
             p
         }
     };
-    for k in 0..grid.fluid_cells.len() {
-        let c = grid.fluid_cells[k] as usize;
-        let p = grid.pressure[c];
-        let t = &grid.cell_type;
-        match t[c - 1] {
-            CellType::Solid => {}
-            CellType::Fluid => grid.u[c] -= p - grid.pressure[c - 1],
-            CellType::Air => grid.u[c] -= to_air(grid, c, c - 1, p),
+    let chunk = |cells: &[u32]| {
+        for &c in cells {
+            let c = c as usize;
+            // Fluid cells lie inside the solid ring, so all four neighbours are in bounds.
+            assert!(c >= nx && c + nx < n);
+            let p = pressure[c];
+            // SAFETY: `c + 1` and `c + nx` are below `n`, which is at most `n_u` and `n_v`
+            // (asserted), and this cell is the only
+            // writer of the faces it updates (see above).
+            unsafe {
+                let (u, v) = (u.ptr(), v.ptr());
+                match t[c - 1] {
+                    CellType::Solid => {}
+                    CellType::Fluid => *u.add(c) -= p - pressure[c - 1],
+                    CellType::Air => *u.add(c) -= to_air(c, c - 1, p),
+                }
+                if t[c + 1] == CellType::Air {
+                    *u.add(c + 1) += to_air(c, c + 1, p);
+                }
+                match t[c - nx] {
+                    CellType::Solid => {}
+                    CellType::Fluid => *v.add(c) -= p - pressure[c - nx],
+                    CellType::Air => *v.add(c) -= to_air(c, c - nx, p),
+                }
+                if t[c + nx] == CellType::Air {
+                    *v.add(c + nx) += to_air(c, c + nx, p);
+                }
+            }
         }
-        if t[c + 1] == CellType::Air {
-            grid.u[c + 1] += to_air(grid, c, c + 1, p);
-        }
-        match t[c - nx] {
-            CellType::Solid => {}
-            CellType::Fluid => grid.v[c] -= p - grid.pressure[c - nx],
-            CellType::Air => grid.v[c] -= to_air(grid, c, c - nx, p),
-        }
-        if t[c + nx] == CellType::Air {
-            grid.v[c + nx] += to_air(grid, c, c + nx, p);
-        }
+    };
+    let cells = &grid.fluid_cells[..];
+    if !(exec.fine_grained() && exec.threads() > 1 && cells.len() >= GRADIENT_PARALLEL_FLUID) {
+        chunk(cells);
+        return;
     }
+    let chunk = &chunk;
+    let jobs: Vec<Job> = chunk_bounds(cells.len())
+        .windows(2)
+        .map(|w| {
+            let part = &cells[w[0]..w[1]];
+            Box::new(move || chunk(part)) as Job
+        })
+        .collect();
+    exec.run(jobs);
 }
 
 #[cfg(test)]
@@ -342,6 +398,53 @@ mod tests {
         }
         grid.enforce_solid_velocities();
         grid
+    }
+
+    #[test]
+    fn the_pressure_gradient_is_the_same_bits_on_a_team_as_on_one_thread() {
+        // A wide pool with a ragged surface (more fluid cells than the parallel threshold).
+        let (nx, ny) = (150, 110);
+        let mut grid = MacGrid::new(nx, ny, 0.01);
+        let positions: Vec<Vec2> = (1..nx - 1)
+            .flat_map(|i| {
+                let top = 60 + (i * 37 % 23);
+                (1..top).map(move |j| Vec2::new((i as f32 + 0.5) * 0.01, (j as f32 + 0.5) * 0.01))
+            })
+            .collect();
+        super::super::transfer::classify_cells(&mut grid, &positions);
+        assert!(grid.fluid_cells.len() >= GRADIENT_PARALLEL_FLUID);
+        grid.rest_density = 4.0;
+        for c in 0..grid.len() {
+            grid.u[c] = ((c * 7919 % 113) as f32 / 113.0 - 0.5) * 2.0;
+            grid.v[c] = ((c * 104_729 % 97) as f32 / 97.0 - 0.5) * 2.0;
+            grid.density[c] = (c * 31 % 17) as f32 / 3.0;
+            grid.pressure[c] = if grid.cell_type[c] == CellType::Fluid {
+                (c * 13 % 29) as f32 / 29.0
+            } else {
+                0.0
+            };
+        }
+        let team = crate::sim::team::Team::new(3);
+        for sub_cell in [false, true] {
+            let mut serial = grid.clone();
+            apply_pressure_gradient(&mut serial, sub_cell, &Serial);
+            let mut threaded = grid.clone();
+            apply_pressure_gradient(&mut threaded, sub_cell, &team);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert!(
+                bits(&serial.u) == bits(&threaded.u),
+                "u differs, sub-cell {sub_cell}"
+            );
+            assert!(
+                bits(&serial.v) == bits(&threaded.v),
+                "v differs, sub-cell {sub_cell}"
+            );
+            // The gradient did something: faces between fluid cells moved by the difference.
+            let c = grid.fluid_cells[grid.fluid_cells.len() / 2] as usize;
+            assert_eq!(grid.cell_type[c - 1], CellType::Fluid);
+            let want = grid.u[c] - (grid.pressure[c] - grid.pressure[c - 1]);
+            assert_eq!(serial.u[c], want);
+        }
     }
 
     fn max_div(grid: &MacGrid) -> f32 {
