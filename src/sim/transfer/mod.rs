@@ -13,11 +13,11 @@
 //! Ten Minute Physics #18 does instead of an explicit extrapolation pass.
 
 mod avx2;
+mod merge;
 mod to_particles;
 
 pub use to_particles::grid_to_particles;
 
-use super::cpu::avx2_twins;
 use super::parallel::{CHUNKS, Executor, Job, chunk_bounds};
 use super::{CellType, MacGrid, Transfer};
 use glam::{Mat2, Vec2};
@@ -108,7 +108,7 @@ pub fn particles_to_grid(
     // FLIP's reference is the splatted field *before* the walls act, so the change a wall or a
     // moving obstacle imposes on a face reaches the particles like the pressure's does: the
     // merge writes it beside the grid's velocities.
-    merge_velocities(grid, &buffers.chunks);
+    merge::merge_velocities(grid, &buffers.chunks);
     grid.enforce_solid_velocities();
     reset_cell_types(grid);
     for acc in &buffers.chunks {
@@ -121,122 +121,6 @@ pub fn particles_to_grid(
         }
     }
     collect_fluid_cells(grid);
-}
-
-/// The chunks' face sums, added into the grid in chunk order and divided by their weights; the
-/// result is also FLIP's reference (`u_prev`, `v_prev`).
-///
-/// Written per stretch of faces that the same chunks cover (the chunks' bands cut each vector
-/// into at most `2·CHUNKS + 1` stretches), so that a stretch's sums stay in cache while the
-/// chunks are added, and the vectors are written once instead of cleared, summed, divided and
-/// copied in four passes. Each face still starts from zero and adds its chunks in chunk order, so
-/// the sums are the same bits.
-fn merge_velocities(grid: &mut MacGrid, chunks: &[ChunkSplat]) {
-    let nx = grid.nx;
-    let bands: Vec<(usize, usize)> = chunks
-        .iter()
-        .map(|acc| {
-            assert_eq!(acc.u.len(), acc.v.len());
-            (acc.row0 * nx, acc.u.len())
-        })
-        .collect();
-    let u: Vec<&[[f32; 2]]> = chunks.iter().map(|acc| &acc.u[..]).collect();
-    let v: Vec<&[[f32; 2]]> = chunks.iter().map(|acc| &acc.v[..]).collect();
-    merge_component(
-        &mut grid.u,
-        &mut grid.u_weight,
-        &mut grid.u_prev,
-        &bands,
-        &u,
-    );
-    merge_component(
-        &mut grid.v,
-        &mut grid.v_weight,
-        &mut grid.v_prev,
-        &bands,
-        &v,
-    );
-}
-
-/// [`merge_velocities`] for one face vector: `sums[k]` is chunk `k`'s `(Σ w·u, Σ w)` from face
-/// `bands[k].0` on.
-fn merge_component(
-    out: &mut [f32],
-    weight: &mut [f32],
-    prev: &mut [f32],
-    bands: &[(usize, usize)],
-    sums: &[&[[f32; 2]]],
-) {
-    let n = out.len();
-    assert!(weight.len() == n && prev.len() == n && bands.len() == sums.len());
-    let mut cuts = vec![0, n];
-    for (&(at, len), s) in bands.iter().zip(sums) {
-        assert!(
-            s.len() == len && at + len <= n,
-            "a chunk's band leaves the grid"
-        );
-        cuts.extend([at, at + len]);
-    }
-    cuts.sort_unstable();
-    cuts.dedup();
-    for w in cuts.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let (o, wt, pr) = (&mut out[a..b], &mut weight[a..b], &mut prev[a..b]);
-        let mut first = true;
-        for (&(at, len), s) in bands.iter().zip(sums) {
-            if at <= a && b <= at + len {
-                add_sums(o, wt, &s[a - at..b - at], first);
-                first = false;
-            }
-        }
-        if first {
-            o.fill(0.0);
-            wt.fill(0.0);
-        }
-        divide_by_weights(o, wt, pr);
-    }
-}
-
-/// `out += s[0]`, `weight += s[1]`, face by face; the `first` chunk is added to zero instead
-/// (`0 + x`, not `x`: the same bits as adding it to a cleared vector, zero's sign included).
-#[inline(always)]
-fn add_sums_body(out: &mut [f32], weight: &mut [f32], s: &[[f32; 2]], first: bool) {
-    let n = out.len();
-    let (weight, s) = (&mut weight[..n], &s[..n]);
-    if first {
-        for i in 0..n {
-            out[i] = 0.0 + s[i][0];
-            weight[i] = 0.0 + s[i][1];
-        }
-    } else {
-        for i in 0..n {
-            out[i] += s[i][0];
-            weight[i] += s[i][1];
-        }
-    }
-}
-
-/// `out /= weight` where the weight is positive, and `prev ← out`.
-#[inline(always)]
-fn divide_by_weights_body(out: &mut [f32], weight: &[f32], prev: &mut [f32]) {
-    let n = out.len();
-    let (weight, prev) = (&weight[..n], &mut prev[..n]);
-    for i in 0..n {
-        let w = weight[i];
-        let u = if w > 0.0 { out[i] / w } else { out[i] };
-        out[i] = u;
-        prev[i] = u;
-    }
-}
-
-avx2_twins! {
-    /// [`add_sums_body`], eight faces at a time where the CPU has AVX2.
-    fn add_sums / add_sums_avx2 =
-        add_sums_body(out: &mut [f32], weight: &mut [f32], s: &[[f32; 2]], first: bool);
-
-    /// [`divide_by_weights_body`], eight faces at a time where the CPU has AVX2.
-    fn divide_by_weights / divide_by_weights_avx2 =
-        divide_by_weights_body(out: &mut [f32], weight: &[f32], prev: &mut [f32]);
 }
 
 /// Bilinear weights of `f` (grid coordinates, already shifted to the lattice) on its four
@@ -492,66 +376,6 @@ fn collect_fluid_cells(grid: &mut MacGrid) {
 mod tests {
     use super::super::parallel::Serial;
     use super::*;
-
-    #[test]
-    fn merging_bands_in_stretches_gives_the_bits_of_clear_add_and_divide() {
-        let (nx, ny) = (13, 40);
-        let mut grid = MacGrid::new(nx, ny, 0.1);
-        let n = grid.u.len();
-        // Bands that overlap, nest, leave rows uncovered and touch the grid's ends; sums with
-        // zero weights and negative zeros among them.
-        let rows = [(0, 6), (4, 9), (5, 7), (12, 20), (20, 28), (30, 40)];
-        let chunks: Vec<ChunkSplat> = rows
-            .iter()
-            .enumerate()
-            .map(|(k, &(r0, r1))| {
-                let len = ((r1 - r0) * nx).min(n - r0 * nx);
-                let sums = |salt: usize| -> Vec<[f32; 2]> {
-                    (0..len)
-                        .map(|i| match (i * 7 + k * 3 + salt) % 5 {
-                            0 => [-0.0, 0.0],
-                            1 => [0.0, 0.0],
-                            m => [(i as f32 - 9.0) * 0.37 * m as f32, 0.1 * m as f32],
-                        })
-                        .collect()
-                };
-                ChunkSplat {
-                    row0: r0,
-                    u: sums(0),
-                    v: sums(1),
-                    ..Default::default()
-                }
-            })
-            .collect();
-        // The reference: clear, add in chunk order, divide where weighted, copy.
-        let naive = |pick: fn(&ChunkSplat) -> &Vec<[f32; 2]>| {
-            let (mut out, mut w) = (vec![0.0f32; n], vec![0.0f32; n]);
-            for acc in &chunks {
-                for (i, s) in pick(acc).iter().enumerate() {
-                    out[acc.row0 * nx + i] += s[0];
-                    w[acc.row0 * nx + i] += s[1];
-                }
-            }
-            for (o, &w) in out.iter_mut().zip(&w) {
-                if w > 0.0 {
-                    *o /= w;
-                }
-            }
-            out.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
-        };
-        grid.u_prev.fill(7.0);
-        merge_velocities(&mut grid, &chunks);
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
-        assert_eq!(bits(&grid.u), naive(|a| &a.u));
-        assert_eq!(bits(&grid.v), naive(|a| &a.v));
-        assert_eq!(
-            bits(&grid.u_prev),
-            bits(&grid.u),
-            "FLIP's reference is the merged field"
-        );
-        assert_eq!(bits(&grid.v_prev), bits(&grid.v));
-        assert!(grid.u.iter().any(|&u| u != 0.0), "nothing merged");
-    }
 
     fn splat(
         grid: &mut MacGrid,
