@@ -29,6 +29,40 @@ pub trait Executor: Sync {
     }
 }
 
+/// The items from which a stage pays to cut into jobs on `exec`: `pool` on a task pool, `fine`
+/// on a [`Executor::fine_grained`] one; never with a single thread.
+pub fn split_from(exec: &impl Executor, pool: usize, fine: usize) -> usize {
+    match (exec.threads() > 1, exec.fine_grained()) {
+        (false, _) => usize::MAX,
+        (true, false) => pool,
+        (true, true) => fine,
+    }
+}
+
+/// A vector that the jobs of one call write at disjoint elements through a raw pointer (a grid
+/// vector cut by rows, cells or faces rather than into contiguous slices).
+///
+/// Whoever creates one promises that, for as long as the jobs run, each element is written by
+/// at most one job and read by no other job while it may be written.
+#[derive(Clone, Copy)]
+pub struct SharedMut(*mut f32);
+
+// SAFETY: the creator's promise above: no two jobs touch an element where one of them writes it.
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
+impl SharedMut {
+    /// Wraps `v`, which the jobs then write only as the creator promised.
+    pub fn new(v: &mut [f32]) -> Self {
+        Self(v.as_mut_ptr())
+    }
+
+    /// The start of the vector (a method, so closures capture the whole `SharedMut`).
+    pub fn ptr(self) -> *mut f32 {
+        self.0
+    }
+}
+
 /// Runs jobs one after another on the calling thread.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Serial;

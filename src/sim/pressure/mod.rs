@@ -19,7 +19,7 @@ pub mod multigrid;
 pub mod pcg;
 pub mod sor;
 
-use super::parallel::{Executor, Job, chunk_bounds};
+use super::parallel::{Executor, Job, SharedMut, chunk_bounds, split_from};
 use super::{CellType, FluidParams, MacGrid, PressureSolver};
 
 /// The Poisson system of one projection, stored per cell (zero outside the fluid).
@@ -273,22 +273,6 @@ fn surface_fraction_of(relative_density: f32, air_density: f32, rest: f32) -> f3
 /// (the pass takes about 0.1 ms at res 200).
 const GRADIENT_PARALLEL_FLUID: usize = 8_192;
 
-/// A face-velocity vector that the gradient's chunks write at disjoint faces.
-#[derive(Clone, Copy)]
-struct Faces(*mut f32);
-
-// SAFETY: each face is written by one fluid cell only (see `apply_pressure_gradient`), and each
-// fluid cell belongs to one chunk.
-unsafe impl Send for Faces {}
-unsafe impl Sync for Faces {}
-
-impl Faces {
-    /// The start of the vector (a method, so closures capture the whole `Faces`).
-    fn ptr(self) -> *mut f32 {
-        self.0
-    }
-}
-
 /// `u −= ∇p` on every face between a fluid cell and a non-solid neighbour (through the ghost
 /// pressure on faces to air when `sub_cell`).
 ///
@@ -301,7 +285,8 @@ fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool, exec: &impl Execu
     let rest = grid.rest_density;
     let ghost = sub_cell && rest > 0.0;
     let (n_u, n_v) = (grid.u.len(), grid.v.len());
-    let (u, v) = (Faces(grid.u.as_mut_ptr()), Faces(grid.v.as_mut_ptr()));
+    // Each face is written by one fluid cell only (above), and each cell is in one chunk.
+    let (u, v) = (SharedMut::new(&mut grid.u), SharedMut::new(&mut grid.v));
     let (pressure, t, density) = (&grid.pressure[..], &grid.cell_type[..], &grid.density[..]);
     let n = t.len();
     assert!(pressure.len() == n && density.len() == n && n_u >= n && n_v >= n);
@@ -343,7 +328,7 @@ fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool, exec: &impl Execu
         }
     };
     let cells = &grid.fluid_cells[..];
-    if !(exec.fine_grained() && exec.threads() > 1 && cells.len() >= GRADIENT_PARALLEL_FLUID) {
+    if cells.len() < split_from(exec, usize::MAX, GRADIENT_PARALLEL_FLUID) {
         chunk(cells);
         return;
     }

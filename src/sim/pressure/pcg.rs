@@ -19,7 +19,9 @@
 use super::PressureSystem;
 use super::multigrid::Multigrid;
 use crate::sim::cpu::avx2_twins;
-use crate::sim::parallel::{CHUNKS, Executor, Job, Serial, chunk_bounds, split_at_bounds};
+use crate::sim::parallel::{
+    CHUNKS, Executor, Job, Serial, chunk_bounds, split_at_bounds, split_from,
+};
 use crate::sim::{CellType, Preconditioner};
 
 /// Fluid cells below which the vector loops stay on the calling thread (handing eight short
@@ -67,13 +69,7 @@ impl CellChunks {
         Self {
             grid,
             dense,
-            parallel: exec.threads() > 1
-                && fluid_cells.len()
-                    >= if exec.fine_grained() {
-                        FINE_GRAINED_FLUID
-                    } else {
-                        PARALLEL_FLUID
-                    },
+            parallel: fluid_cells.len() >= split_from(exec, PARALLEL_FLUID, FINE_GRAINED_FLUID),
         }
     }
 

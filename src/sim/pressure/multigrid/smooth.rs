@@ -18,7 +18,7 @@
 //! cell and the residual at 4.6 ns; swept densely they take 0.8 and 0.6 ns.
 
 use super::{Level, PIECES};
-use crate::sim::parallel::{Executor, Job};
+use crate::sim::parallel::{Executor, Job, SharedMut, split_from};
 
 /// Span cells (summed over a level's rows) before a kernel is cut into row bands for a task
 /// pool: below this a dense pass takes a few tens of microseconds, less than handing it out.
@@ -27,23 +27,6 @@ pub(super) const PARALLEL_SPAN: usize = 262_144;
 /// The same for an executor whose batches start within a microsecond
 /// ([`Executor::fine_grained`]): a half-sweep over this many cells takes about 10 µs.
 pub(super) const FINE_GRAINED_SPAN: usize = 16_384;
-
-/// A level's vector, written at disjoint cells by several jobs at once.
-#[derive(Clone, Copy)]
-pub(super) struct Shared(pub(super) *mut f32);
-
-// SAFETY: jobs share a `Shared` only within one kernel call, where each writes cells of its own
-// only (its rows, of one colour, for a half-sweep; its fluid cells for a prolongation) and reads
-// only cells no job writes during the call (see `sweep`, `residual` and `transfers::prolong`).
-unsafe impl Send for Shared {}
-unsafe impl Sync for Shared {}
-
-impl Shared {
-    /// The start of the vector (a method, so closures capture the whole `Shared`).
-    pub(super) fn ptr(self) -> *mut f32 {
-        self.0
-    }
-}
 
 /// Which kernels run, and when they go to the executor.
 #[derive(Clone, Copy, Debug)]
@@ -60,11 +43,7 @@ impl Kernels {
     pub(super) fn best(exec: &impl Executor) -> Self {
         Self {
             avx2: crate::sim::cpu::has_avx2(),
-            parallel_span: if exec.fine_grained() {
-                FINE_GRAINED_SPAN
-            } else {
-                PARALLEL_SPAN
-            },
+            parallel_span: split_from(exec, PARALLEL_SPAN, FINE_GRAINED_SPAN),
         }
     }
 }
@@ -116,7 +95,8 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
     // Every span lies inside the level's solid ring, so all neighbours are in bounds.
     assert!(level.x.len() == nx * level.ny && level.b.len() == level.x.len());
     assert!(level.inv_diag.len() == level.x.len() && level.spans.len() == level.ny);
-    let x = Shared(level.x.as_mut_ptr());
+    // Jobs write their own rows only (of one colour) and read only the other colour.
+    let x = SharedMut::new(&mut level.x);
     let (b, inv, spans) = (&level.b[..], &level.inv_diag[..], &level.spans[..]);
     let fast = kernels.avx2;
     // A row may store whole blocks of eight (its other colour's cells written back unchanged),
@@ -166,7 +146,8 @@ fn residual_with(level: &mut Level, exec: &impl Executor, kernels: Kernels) {
     let n = nx * level.ny;
     assert!(level.x.len() == n && level.b.len() == n && level.r.len() == n);
     assert!(level.diag.len() == n && level.inv_diag.len() == n && level.spans.len() == level.ny);
-    let r = Shared(level.r.as_mut_ptr());
+    // Jobs write their own rows of `r` only; nothing writes `x`.
+    let r = SharedMut::new(&mut level.r);
     let (x, b, diag, inv, spans) = (
         &level.x[..],
         &level.b[..],

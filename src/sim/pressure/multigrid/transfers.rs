@@ -1,8 +1,8 @@
 //! Between levels: bilinear prolongation and its transpose, restriction (McAdams et al. 2010).
 
-use super::smooth::{Kernels, Shared, parallel};
+use super::smooth::{Kernels, parallel};
 use super::{FLUID, Level, PIECES, SOLID, parent};
-use crate::sim::parallel::{Executor, Job, chunk_bounds};
+use crate::sim::parallel::{Executor, Job, SharedMut, chunk_bounds};
 
 /// The bilinear weights of fine index `i` on its parent and on the coarse neighbour on its side.
 #[inline]
@@ -128,7 +128,7 @@ pub(super) fn restrict(fine: &Level, coarse: &mut Level, exec: &impl Executor) {
 /// chunks of fine cells on several threads.
 pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
     let xc = &coarse.x[..];
-    let add = |cells: &[u32], links: &[[u32; 4]], x: Shared, n: usize| {
+    let add = |cells: &[u32], links: &[[u32; 4]], x: SharedMut, n: usize| {
         for (&c, at) in cells.iter().zip(links) {
             let at = at.map(|k| k as usize);
             let v = WEIGHTS[0] * xc[at[0]]
@@ -143,7 +143,8 @@ pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
         }
     };
     let n = fine.x.len();
-    let x = Shared(fine.x.as_mut_ptr());
+    // Each job writes its own fluid cells only (they are distinct) and reads coarse `x`.
+    let x = SharedMut::new(&mut fine.x);
     let (cells, links) = (&fine.cells[..], &fine.links[..]);
     if !parallel(fine, exec, Kernels::best(exec)) {
         add(cells, links, x, n);
