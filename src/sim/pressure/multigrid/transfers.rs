@@ -73,55 +73,60 @@ pub(super) fn links(fine: &mut Level, coarse: &Level) {
 /// row `j` reaches coarse rows `j/2 ..= j/2 + 2`, see [`side`]), in the same order, and adds only
 /// into its own rows, so every sum is formed as on one thread.
 pub(super) fn restrict(fine: &Level, coarse: &mut Level, exec: &impl Executor) {
+    let kind = &coarse.kind[..];
     if !parallel(fine, exec, Kernels::best(exec)) {
-        coarse.b.fill(0.0);
-        for (&c, at) in fine.cells.iter().zip(&fine.links) {
-            let v = fine.r[c as usize];
-            for (&k, w) in at.iter().zip(WEIGHTS) {
-                coarse.b[k as usize] += w * v;
-            }
-        }
-        for (b, &k) in coarse.b.iter_mut().zip(&coarse.kind) {
-            if k != FLUID {
-                *b = 0.0;
-            }
-        }
+        restrict_rows::<false>(fine, &mut coarse.b, kind, 0, (0, fine.cells.len()));
         return;
     }
     let (fnx, fny, cnx) = (fine.nx, fine.ny, coarse.nx);
     let per = coarse.ny.div_ceil(PIECES);
-    let kind = &coarse.kind[..];
     let jobs: Vec<Job> = coarse
         .b
         .chunks_mut(per * cnx)
         .enumerate()
         .map(|(band, out)| {
             Box::new(move || {
-                let lo = band * per * cnx;
-                let hi = lo + out.len();
                 let (r0, r1) = (band * per, band * per + out.len() / cnx);
                 let (j0, j1) = ((2 * r0).saturating_sub(4), (2 * r1).min(fny));
                 let a = fine.cells.partition_point(|&c| (c as usize) < j0 * fnx);
                 let b = fine.cells.partition_point(|&c| (c as usize) < j1 * fnx);
-                out.fill(0.0);
-                for (&c, at) in fine.cells[a..b].iter().zip(&fine.links[a..b]) {
-                    let v = fine.r[c as usize];
-                    for (&k, w) in at.iter().zip(WEIGHTS) {
-                        let k = k as usize;
-                        if (lo..hi).contains(&k) {
-                            out[k - lo] += w * v;
-                        }
-                    }
-                }
-                for (b, &k) in out.iter_mut().zip(&kind[lo..hi]) {
-                    if k != FLUID {
-                        *b = 0.0;
-                    }
-                }
+                restrict_rows::<true>(fine, out, kind, r0 * cnx, (a, b));
             }) as Job
         })
         .collect();
     exec.run(jobs);
+}
+
+/// [`restrict`] into `out`, the coarse cells from `lo` on, from the fine fluid cells
+/// `cells.0..cells.1` (in order), adding only the shares that land in `out` (`BAND`; without it
+/// every share must, as when `out` is the whole level); then zero outside the coarse fluid.
+///
+/// The test per share is compiled out of the whole-level pass, where it made the restriction
+/// half as slow again on one core.
+fn restrict_rows<const BAND: bool>(
+    fine: &Level,
+    out: &mut [f32],
+    kind: &[u8],
+    lo: usize,
+    cells: (usize, usize),
+) {
+    let hi = lo + out.len();
+    out.fill(0.0);
+    let (a, b) = cells;
+    for (&c, at) in fine.cells[a..b].iter().zip(&fine.links[a..b]) {
+        let v = fine.r[c as usize];
+        for (&k, w) in at.iter().zip(WEIGHTS) {
+            let k = k as usize;
+            if !BAND || (lo..hi).contains(&k) {
+                out[k - lo] += w * v;
+            }
+        }
+    }
+    for (b, &k) in out.iter_mut().zip(&kind[lo..hi]) {
+        if k != FLUID {
+            *b = 0.0;
+        }
+    }
 }
 
 /// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid), in
