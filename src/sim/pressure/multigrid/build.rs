@@ -338,18 +338,7 @@ mod tests {
         for k in 0..25 {
             types[(7 + k * 13) % (nx - 2) + 1 + (5 + k % 40) * nx] = CellType::Air;
         }
-        for c in 0..nx * ny {
-            system.diag[c] = 0.0;
-            if types[c] == CellType::Fluid {
-                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
-                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
-            }
-            system.inv_diag[c] = if system.diag[c] > 0.0 {
-                1.0 / system.diag[c]
-            } else {
-                0.0
-            };
-        }
+        super::super::tests_support::restencil(&mut system, &types);
         assert_eq!(
             system.diag[46 + 30 * nx],
             0.0,

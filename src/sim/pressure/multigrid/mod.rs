@@ -172,6 +172,24 @@ pub(in crate::sim::pressure) mod tests_support {
             .collect()
     }
 
+    /// Sets `system`'s stencil from `types` again (after a test has changed cells): at each
+    /// fluid cell the count of neighbours that are not solid, and its inverse; zero elsewhere.
+    pub(in crate::sim::pressure) fn restencil(system: &mut PressureSystem, types: &[CellType]) {
+        let nx = system.nx;
+        for c in 0..types.len() {
+            system.diag[c] = 0.0;
+            if types[c] == CellType::Fluid {
+                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
+                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
+            }
+            system.inv_diag[c] = if system.diag[c] > 0.0 {
+                1.0 / system.diag[c]
+            } else {
+                0.0
+            };
+        }
+    }
+
     /// A `w × h` block of fluid with air above, in a grid with a solid ring.
     pub(in crate::sim::pressure) fn pool(
         nx: usize,
@@ -313,18 +331,7 @@ mod tests {
         for k in 0..60 {
             types[(11 + k * 17) % (nx - 2) + 1 + (10 + k % 130) * nx] = CellType::Air;
         }
-        for c in 0..nx * ny {
-            system.diag[c] = 0.0;
-            if types[c] == CellType::Fluid {
-                let open = |k: usize| (types[k] != CellType::Solid) as u32 as f32;
-                system.diag[c] = open(c - 1) + open(c + 1) + open(c - nx) + open(c + nx);
-            }
-            system.inv_diag[c] = if system.diag[c] > 0.0 {
-                1.0 / system.diag[c]
-            } else {
-                0.0
-            };
-        }
+        super::tests_support::restencil(&mut system, &types);
         let b: Vec<f32> = (0..nx * ny)
             .map(|c| {
                 if system.diag[c] > 0.0 {
