@@ -6,8 +6,8 @@
 //!
 //! One step ([`step`]), after Zhu & Bridson 2005 and Müller's Ten Minute Physics #18:
 //! 1. [`step::integrate`]: advection, then gravity (a vector: sloshing tilts it);
-//! 2. [`step::sort`] then [`step::separate`]: reorder particles by cell, push overlapping ones
-//!    apart ([`separation`]);
+//! 2. [`step::sort`] then [`step::separate`]: reorder particles by cell ([`particle_hash`]), push
+//!    overlapping ones apart ([`separation`]);
 //! 3. [`step::collide`]: walls and obstacles, obstacles marked solid ([`boundary`]); counts the
 //!    leaks and tunnelling it repairs, before repairing them;
 //! 4. [`step::to_grid`]: splat velocities onto the MAC faces, type cells ([`transfer`]);
@@ -50,6 +50,7 @@ pub mod front;
 pub mod grid;
 pub mod parallel;
 pub mod params;
+pub mod particle_hash;
 pub mod pressure;
 pub mod scene;
 pub mod scene_spec;
@@ -75,10 +76,10 @@ pub use boundary::{BodyKind, Obstacle, Tank};
 pub use diagnostics::{CSV_HEADER, StageTimes, StepDiagnostics};
 pub use grid::{CellType, MacGrid};
 pub use params::{FluidParams, ParamError, Preconditioner, PressureSolver, Transfer};
+pub use particle_hash::ParticleHash;
 pub use pressure::{PressureWorkspace, ProjectionStats};
 pub use scene::{Scene, SceneKind, Slosh, SloshMode};
 pub use scene_spec::{SceneError, SceneSpec};
-pub use separation::ParticleHash;
 pub use simulation::{Simulation, state_hash};
 pub use step::FluidState;
 pub use walls::Walls;

@@ -1,172 +1,19 @@
-//! Particle separation: pushing overlapping particles apart, and the particle sort it rests on.
+//! Particle separation: pushing overlapping particles apart.
 //!
 //! FLIP particles drift into clumps and leave gaps, which the grid cannot see below its
 //! resolution. Müller's Ten Minute Physics #18 (`pushParticlesApart`) fixes this with a few
 //! Gauss–Seidel passes that move every pair closer than one particle diameter apart by half the
-//! overlap each. The neighbour search is a uniform hash grid of cell size 2.2·r built by counting
-//! sort.
+//! overlap each. The neighbour search is the particle hash ([`super::particle_hash`]), a uniform
+//! grid of cell size 2.2·r built by counting sort.
 //!
-//! Every sub-step the particles are *reordered* into hash-cell order ([`sort_particles`]):
-//! neighbours then sit next to each other in memory, and each band of hash rows is one contiguous
-//! range of particles. That makes the later stages cache-friendly and lets separation run bands
-//! in parallel: a particle only touches particles one hash row away, so bands at least two rows
+//! The particles are reordered into hash-cell order before separation
+//! ([`super::particle_hash::sort_particles`]), so each band of hash rows is one contiguous range
+//! of particles. That lets separation run bands in parallel: a particle only touches particles one hash row away, so bands at least two rows
 //! high that are not adjacent never share a particle (even bands first, then odd ones).
 
 use super::parallel::{Executor, Job};
-use glam::{Mat2, Vec2};
-
-/// A uniform grid over the tank whose cells list the particles inside them (counting sort).
-#[derive(Clone, Debug, Default)]
-pub struct ParticleHash {
-    spacing: f32,
-    inv_spacing: f32,
-    nx: usize,
-    ny: usize,
-    /// `cell_start[c]..cell_start[c + 1]` indexes `sorted` for the particles of cell `c`.
-    cell_start: Vec<u32>,
-    /// Particle indices, grouped by cell.
-    sorted: Vec<u32>,
-    /// The hash cell of each particle when the hash was built.
-    cell_of: Vec<u32>,
-    /// Whether the particles have been reordered so that `sorted` is the identity.
-    ordered: bool,
-    scratch_vec: Vec<Vec2>,
-    scratch_mat: Vec<Mat2>,
-    scratch_cell: Vec<u32>,
-}
-
-impl ParticleHash {
-    /// A hash over `[0, size]` with cells of `spacing` metres.
-    pub fn new(size: Vec2, spacing: f32) -> Self {
-        let nx = (size.x / spacing).floor() as usize + 1;
-        let ny = (size.y / spacing).floor() as usize + 1;
-        Self {
-            spacing,
-            inv_spacing: 1.0 / spacing,
-            nx,
-            ny,
-            cell_start: vec![0; nx * ny + 1],
-            ..Default::default()
-        }
-    }
-
-    /// Cell size in metres.
-    pub fn spacing(&self) -> f32 {
-        self.spacing
-    }
-
-    #[inline]
-    fn cell_coords(&self, p: Vec2) -> (usize, usize) {
-        let i = ((p.x * self.inv_spacing) as isize).clamp(0, self.nx as isize - 1) as usize;
-        let j = ((p.y * self.inv_spacing) as isize).clamp(0, self.ny as isize - 1) as usize;
-        (i, j)
-    }
-
-    /// Sorts the particle indices into cells by counting sort: O(n + cells), no allocation once
-    /// the buffers have grown to the particle count.
-    pub fn build(&mut self, positions: &[Vec2]) {
-        let n = positions.len();
-        self.ordered = false;
-        self.cell_start.fill(0);
-        self.cell_of.resize(n, 0);
-        self.sorted.resize(n, 0);
-        for (k, &p) in positions.iter().enumerate() {
-            let (i, j) = self.cell_coords(p);
-            let c = i + j * self.nx;
-            self.cell_of[k] = c as u32;
-            self.cell_start[c] += 1;
-        }
-        let mut running = 0u32;
-        for start in self.cell_start.iter_mut() {
-            running += *start;
-            *start = running;
-        }
-        // `cell_start[c]` now holds the end of cell `c`; filling backwards turns it into the start.
-        for k in (0..n).rev() {
-            let c = self.cell_of[k] as usize;
-            self.cell_start[c] -= 1;
-            self.sorted[self.cell_start[c] as usize] = k as u32;
-        }
-    }
-
-    /// Particle indices grouped by hash cell, in cell order.
-    pub fn sorted_indices(&self) -> &[u32] {
-        &self.sorted
-    }
-
-    /// Calls `f(j)` for every particle `j` in the 3×3 hash cells around cell `cell`.
-    #[inline]
-    fn for_each_near_cell(&self, cell: usize, mut f: impl FnMut(usize)) {
-        let (ci, cj) = (cell % self.nx, cell / self.nx);
-        for j in cj.saturating_sub(1)..(cj + 2).min(self.ny) {
-            let row = j * self.nx;
-            let lo = self.cell_start[row + ci.saturating_sub(1)] as usize;
-            let hi = self.cell_start[row + (ci + 2).min(self.nx)] as usize;
-            for &k in &self.sorted[lo..hi] {
-                f(k as usize);
-            }
-        }
-    }
-
-    /// Calls `f(j)` for every particle `j` in the 3×3 hash cells around `p`.
-    #[inline]
-    pub fn for_each_near(&self, p: Vec2, f: impl FnMut(usize)) {
-        let (i, j) = self.cell_coords(p);
-        self.for_each_near_cell(i + j * self.nx, f);
-    }
-
-    /// First particle (in sorted order) of hash row `row`; `row == ny` gives the count.
-    #[inline]
-    fn row_start(&self, row: usize) -> usize {
-        self.cell_start[(row * self.nx).min(self.nx * self.ny)] as usize
-    }
-}
-
-/// Builds the hash and reorders the particles into hash-cell order, so that neighbours are
-/// neighbours in memory. Afterwards the hash indexes the reordered particles directly. `extra`
-/// (the kept start positions, when there are any) is permuted alongside if it has one entry per
-/// particle.
-pub fn sort_particles(
-    hash: &mut ParticleHash,
-    positions: &mut [Vec2],
-    velocities: &mut [Vec2],
-    affine: &mut [Mat2],
-    extra: &mut [Vec2],
-) {
-    hash.build(positions);
-    let n = positions.len();
-    let ParticleHash {
-        sorted,
-        cell_of,
-        scratch_vec,
-        scratch_mat,
-        scratch_cell,
-        ..
-    } = hash;
-    scratch_vec.clear();
-    scratch_vec.extend(sorted.iter().map(|&k| positions[k as usize]));
-    positions.copy_from_slice(scratch_vec);
-    scratch_vec.clear();
-    scratch_vec.extend(sorted.iter().map(|&k| velocities[k as usize]));
-    velocities.copy_from_slice(scratch_vec);
-    if extra.len() == n {
-        scratch_vec.clear();
-        scratch_vec.extend(sorted.iter().map(|&k| extra[k as usize]));
-        extra.copy_from_slice(scratch_vec);
-    }
-    if affine.len() == n {
-        scratch_mat.clear();
-        scratch_mat.extend(sorted.iter().map(|&k| affine[k as usize]));
-        affine.copy_from_slice(scratch_mat);
-    }
-    scratch_cell.clear();
-    scratch_cell.extend(sorted.iter().map(|&k| cell_of[k as usize]));
-    std::mem::swap(cell_of, scratch_cell);
-    for (k, s) in sorted.iter_mut().enumerate() {
-        *s = k as u32;
-    }
-    hash.ordered = true;
-}
+use super::particle_hash::ParticleHash;
+use glam::Vec2;
 
 /// Lanes of the pair kernel: candidates are tested four at a time, branch-free.
 const LANES: usize = 4;
@@ -315,7 +162,7 @@ fn separate_range(
 
 /// Pushes every pair of particles closer than `2·radius` apart, `iterations` times.
 ///
-/// Expects `hash` built for these positions; if [`sort_particles`] reordered them, bands of
+/// Expects `hash` built for these positions; if [`sort_particles`](super::particle_hash::sort_particles) reordered them, bands of
 /// hash rows run on `exec` in two phases, otherwise one serial sweep in hash order.
 pub fn separate_particles(
     hash: &mut ParticleHash,
@@ -383,54 +230,9 @@ pub fn separate_particles(
 #[cfg(test)]
 mod tests {
     use super::super::parallel::{ScopedThreads, Serial};
+    use super::super::particle_hash::sort_particles;
     use super::*;
-
-    fn scattered(n: usize) -> Vec<Vec2> {
-        (0..n)
-            .map(|k| Vec2::new((k * 37 % 101) as f32 * 0.01, (k * 53 % 97) as f32 * 0.01))
-            .collect()
-    }
-
-    #[test]
-    fn counting_sort_groups_every_particle_once() {
-        let positions = scattered(500);
-        let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.05);
-        hash.build(&positions);
-        let mut seen = hash.sorted_indices().to_vec();
-        seen.sort_unstable();
-        assert_eq!(seen, (0..500).collect::<Vec<u32>>());
-        // Every particle within one spacing of a query point is visited.
-        let q = Vec2::new(0.5, 0.5);
-        let mut near = Vec::new();
-        hash.for_each_near(q, |k| near.push(k));
-        for (k, p) in positions.iter().enumerate() {
-            if p.distance(q) < 0.05 {
-                assert!(near.contains(&k), "particle {k} at {p} missed");
-            }
-        }
-    }
-
-    #[test]
-    fn sorting_permutes_particles_into_cell_order_and_keeps_pairs_together() {
-        let mut p = scattered(400);
-        let mut v: Vec<Vec2> = p.iter().map(|p| *p * 2.0).collect();
-        let mut a = vec![Mat2::IDENTITY; 400];
-        let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.05);
-        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
-        assert!(
-            p.iter().zip(&v).all(|(p, v)| *v == *p * 2.0),
-            "velocities no longer match positions"
-        );
-        let cells: Vec<(usize, usize)> = p
-            .iter()
-            .map(|&q| hash.cell_coords(q))
-            .map(|(i, j)| (j, i))
-            .collect();
-        assert!(
-            cells.windows(2).all(|w| w[0] <= w[1]),
-            "not in row-major cell order"
-        );
-    }
+    use glam::Mat2;
 
     #[test]
     fn overlapping_pair_ends_one_diameter_apart() {
@@ -463,7 +265,7 @@ mod tests {
             let mut v = vec![Vec2::ZERO; p.len()];
             let mut a = vec![Mat2::ZERO; p.len()];
             let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-            sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
+            sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut [], &Serial);
             if threads {
                 separate_particles(&mut hash, &mut p, 0.01, 4, &ScopedThreads);
             } else {
@@ -500,7 +302,7 @@ mod tests {
         let mut v = vec![Vec2::ZERO; 4];
         let mut a = vec![Mat2::ZERO; 4];
         let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
+        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut [], &Serial);
         separate_particles(&mut hash, &mut p, 0.01, 1, &ScopedThreads);
         assert!((p[0].distance(p[1]) - 0.02).abs() < 1e-5, "{:?}", p);
         assert!((p[2].distance(p[3]) - 0.02).abs() < 1e-5, "{:?}", p);

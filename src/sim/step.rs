@@ -13,7 +13,7 @@ use super::parallel::{Executor, for_chunks2, map_chunks2};
 use super::transfer::SplatBuffers;
 use super::{
     FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank, Walls,
-    bodies, boundary, cfl, density, pressure, separation, transfer,
+    bodies, boundary, cfl, density, particle_hash, pressure, separation, transfer,
 };
 use glam::{Mat2, Vec2};
 
@@ -168,6 +168,7 @@ pub fn sort(
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
     params: &FluidParams,
+    exec: &impl Executor,
 ) {
     let apic = params.transfer == super::Transfer::Apic;
     if apic && !state.affine_in_order {
@@ -175,12 +176,13 @@ pub fn sort(
     }
     state.affine_in_order = apic;
     let affine = if apic { affine } else { &mut [] };
-    separation::sort_particles(
+    particle_hash::sort_particles(
         &mut state.hash,
         positions,
         velocities,
         affine,
         &mut state.start_positions,
+        exec,
     );
 }
 

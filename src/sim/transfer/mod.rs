@@ -38,7 +38,7 @@ struct ChunkSplat {
 
 /// Per-chunk accumulators for the particle-to-grid splats, reused between steps.
 ///
-/// Particles are in hash order (see [`super::separation::sort_particles`]), so each of the
+/// Particles are in hash order (see [`super::particle_hash::sort_particles`]), so each of the
 /// [`CHUNKS`] contiguous particle ranges covers a horizontal band of the tank and its
 /// accumulator is only that band: merging costs about one grid's worth of additions.
 #[derive(Clone, Debug, Default)]
