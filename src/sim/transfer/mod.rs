@@ -374,7 +374,7 @@ fn collect_fluid_cells(grid: &mut MacGrid) {
 
 #[cfg(test)]
 mod tests {
-    use super::super::parallel::Serial;
+    use super::super::parallel::{ScopedThreads, Serial};
     use super::*;
 
     fn splat(
@@ -517,5 +517,74 @@ mod tests {
             apic > pic + 0.05,
             "APIC kept {apic:.3} of the energy, PIC {pic:.3}"
         );
+    }
+
+    #[test]
+    fn grid_to_particles_is_the_same_on_any_executor() {
+        // A block of water with air above it and a few splash particles in the air, so the
+        // packed faces mix known and unknown ones; a changed flow gives FLIP a nonzero delta.
+        let mut grid = MacGrid::new(40, 30, 0.05);
+        let mut positions: Vec<Vec2> = block(&grid, 0.025)
+            .into_iter()
+            .filter(|p| p.y < 0.7)
+            .collect();
+        positions.extend((0..20).map(|k| Vec2::new(0.2 + 0.08 * k as f32, 1.2)));
+        let velocities: Vec<Vec2> = positions
+            .iter()
+            .map(|p| Vec2::new((7.0 * p.y).sin(), (5.0 * p.x).cos()))
+            .collect();
+        let affine = vec![Mat2::ZERO; positions.len()];
+        for transfer in [Transfer::Flip, Transfer::Apic] {
+            splat(&mut grid, &positions, &velocities, &affine, transfer);
+            for (k, u) in grid.u.iter_mut().enumerate() {
+                *u += 0.01 * (k % 13) as f32;
+            }
+            let gather = |exec: &dyn Fn(&mut [Vec2], &mut [Mat2])| {
+                let (mut v, mut a) = (velocities.clone(), affine.clone());
+                exec(&mut v, &mut a);
+                (v, a)
+            };
+            let mut buffers = SplatBuffers::default();
+            let serial = gather(&|v, a| {
+                grid_to_particles(
+                    &grid,
+                    &mut SplatBuffers::default(),
+                    &positions,
+                    v,
+                    a,
+                    transfer,
+                    0.9,
+                    &Serial,
+                )
+            });
+            let threaded = gather(&|v, a| {
+                grid_to_particles(
+                    &grid,
+                    &mut SplatBuffers::default(),
+                    &positions,
+                    v,
+                    a,
+                    transfer,
+                    0.9,
+                    &ScopedThreads,
+                )
+            });
+            assert_eq!(serial, threaded, "{transfer:?}");
+            assert_ne!(serial.0, velocities, "{transfer:?}: nothing was gathered");
+            // Packed again into buffers of the wrong length, the records are the same.
+            buffers.u_faces.resize(7, [9.0; 3]);
+            let (mut v, mut a) = (velocities.clone(), affine.clone());
+            grid_to_particles(
+                &grid,
+                &mut buffers,
+                &positions,
+                &mut v,
+                &mut a,
+                transfer,
+                0.9,
+                &ScopedThreads,
+            );
+            assert_eq!((v, a), serial, "{transfer:?}: reused buffers");
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! Grid to particles: the PIC/FLIP blend and the APIC gather, both from packed face records
 //! and both with an AVX2 kernel where the CPU has one ([`super::avx2`]).
 
-use super::super::parallel::{Executor, Job, chunk_bounds, split_at_bounds};
+use super::super::parallel::{CHUNKS, Executor, Job, chunk_bounds, split_at_bounds};
 use super::super::{CellType, MacGrid, Transfer};
 use super::{SplatBuffers, avx2, bilinear};
 use glam::{Mat2, Vec2};
@@ -28,7 +28,7 @@ pub fn grid_to_particles(
     let n = positions.len();
     let apic = transfer == Transfer::Apic && affine.len() == n;
     let bounds = chunk_bounds(n);
-    pack_faces(grid, buffers);
+    pack_faces(grid, buffers, exec);
     let faces = (&buffers.u_faces[..], &buffers.v_faces[..]);
     if !apic {
         let jobs: Vec<Job> = split_at_bounds(velocities, &bounds)
@@ -56,25 +56,35 @@ pub fn grid_to_particles(
 
 /// Packs each face as `(known, known·u, known·(u − u_prev))`, `known` being 1 for a face next
 /// to fluid or solid: the gather then reads one 12-byte record a face, with no branches on the
-/// cell types.
-fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers) {
-    let nx = grid.nx;
-    let n = grid.len();
-    let t = &grid.cell_type;
+/// cell types. Both grids are packed in [`CHUNKS`] ranges of cells on `exec` (1.7 MB of records
+/// a sub-step at res 200); each record depends only on its own face, so any cut gives the same.
+fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers, exec: &impl Executor) {
+    let (nx, n) = (grid.nx, grid.len());
+    let t = &grid.cell_type[..];
+    let bounds = chunk_bounds(n);
+    let mut jobs: Vec<Job> = Vec::with_capacity(2 * CHUNKS);
     for (faces, field, prev, step) in [
-        (&mut buffers.u_faces, &grid.u, &grid.u_prev, 1),
-        (&mut buffers.v_faces, &grid.v, &grid.v_prev, nx),
+        (&mut buffers.u_faces, &grid.u[..], &grid.u_prev[..], 1),
+        (&mut buffers.v_faces, &grid.v[..], &grid.v_prev[..], nx),
     ] {
-        faces.clear();
-        faces.extend((0..n).map(|c| {
-            let known = t[c] != CellType::Air || (c >= step && t[c - step] != CellType::Air);
-            if known {
-                [1.0, field[c], field[c] - prev[c]]
-            } else {
-                [0.0; 3]
-            }
-        }));
+        faces.resize(n, [0.0; 3]);
+        for (k, out) in split_at_bounds(faces, &bounds).into_iter().enumerate() {
+            let first = bounds[k];
+            jobs.push(Box::new(move || {
+                for (i, record) in out.iter_mut().enumerate() {
+                    let c = first + i;
+                    let known =
+                        t[c] != CellType::Air || (c >= step && t[c - step] != CellType::Air);
+                    *record = if known {
+                        [1.0, field[c], field[c] - prev[c]]
+                    } else {
+                        [0.0; 3]
+                    };
+                }
+            }));
+        }
     }
+    exec.run(jobs);
 }
 
 /// `(Σ w·known·x, Σ w·known·Δx) / Σ w·known` over a face record stencil, if any face is known.
