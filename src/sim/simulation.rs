@@ -159,7 +159,7 @@ impl Simulation {
         times.integrate += elapsed_ms(t);
         let t = Instant::now();
         if step::sorts_in_substep(params, sub) {
-            step::sort(state, pos, vel, aff, params, &Serial);
+            step::sort(state, pos, vel, aff, params);
         }
         times.sort += elapsed_ms(t);
         let t = Instant::now();
