@@ -2,7 +2,9 @@
 //!
 //! Bevy's compute pool is sized once per process, so each thread count runs in a fresh
 //! `flipbox run --threads N` (this same binary, the same systems) and its CSV and summary are
-//! read back. Writes `scaling.csv` and the chart `scaling.svg` / `scaling.png`.
+//! read back. Writes `scaling.csv` and the chart `scaling.svg` / `scaling.png`. With
+//! `--from-csv` it only redraws the chart from a `scaling.csv` measured elsewhere (the device
+//! machine's, say), so a published chart always comes from its CSV.
 
 use crate::sim::StageTimes;
 use clap::Args;
@@ -26,6 +28,10 @@ pub struct ScalingArgs {
     /// Folder for `scaling.csv` and the chart (created if missing).
     #[arg(long, default_value = "bench")]
     pub out: PathBuf,
+    /// Redraw the chart into `--out` from this `scaling.csv` instead of running (`--res` names
+    /// the chart); the CSV itself is never written.
+    #[arg(long)]
+    pub from_csv: Option<PathBuf>,
 }
 
 /// One run's result.
@@ -60,21 +66,91 @@ fn parse_stages(summary: &str) -> Option<StageTimes> {
     for part in line["mean ms per stage:".len()..].split(',') {
         let mut it = part.split_whitespace();
         let (name, value) = (it.next()?, it.next()?.parse::<f32>().ok()?);
-        let slot = match name {
-            "integrate" => &mut t.integrate,
-            "sort" => &mut t.sort,
-            "separate" => &mut t.separate,
-            "collide" => &mut t.collide,
-            "to_grid" => &mut t.to_grid,
-            "density" => &mut t.density,
-            "project" => &mut t.project,
-            "to_particles" => &mut t.to_particles,
-            "diagnose" => &mut t.diagnose,
-            _ => continue,
-        };
-        *slot = value;
+        if let Some(slot) = stage_slot(&mut t, name) {
+            *slot = value;
+        }
     }
     Some(t)
+}
+
+/// The field of `t` for the stage called `name`, as the summary and the CSV spell it.
+fn stage_slot<'a>(t: &'a mut StageTimes, name: &str) -> Option<&'a mut f32> {
+    Some(match name {
+        "integrate" => &mut t.integrate,
+        "sort" => &mut t.sort,
+        "separate" => &mut t.separate,
+        "collide" => &mut t.collide,
+        "to_grid" => &mut t.to_grid,
+        "density" => &mut t.density,
+        "project" => &mut t.project,
+        "to_particles" => &mut t.to_particles,
+        "diagnose" => &mut t.diagnose,
+        _ => return None,
+    })
+}
+
+/// Reads a `scaling.csv` as [`table`] writes it; the error names the line and what is wrong.
+pub fn parse_table(csv: &str) -> Result<Vec<ScalingRow>, String> {
+    let mut lines = csv.lines().enumerate();
+    let header = table(&[]);
+    match lines.next() {
+        Some((_, h)) if h == header.trim_end() => {}
+        Some((_, h)) => {
+            return Err(format!(
+                "line 1: expected the header `{}`, found `{h}`",
+                header.trim_end()
+            ));
+        }
+        None => return Err("the file is empty".to_string()),
+    }
+    let names: Vec<&str> = header.trim_end().split(',').skip(2).collect();
+    let mut rows = Vec::new();
+    for (k, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
+        let at = |what: String| format!("line {}: {what}", k + 1);
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != names.len() + 2 {
+            return Err(at(format!(
+                "{} fields, expected {}",
+                fields.len(),
+                names.len() + 2
+            )));
+        }
+        let threads = fields[0]
+            .trim()
+            .parse::<usize>()
+            .ok()
+            .filter(|n| (1..=1024).contains(n))
+            .ok_or_else(|| {
+                at(format!(
+                    "threads `{}` is not a whole number in [1, 1024]",
+                    fields[0]
+                ))
+            })?;
+        let number = |name: &str, text: &str| {
+            text.trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite() && *v >= 0.0)
+                .ok_or_else(|| at(format!("{name} `{text}` is not a time in ms")))
+        };
+        let median_ms = number("median_step_ms", fields[1])?;
+        let mut stages = StageTimes::default();
+        for (name, text) in names.iter().zip(&fields[2..]) {
+            let value = number(name, text)?;
+            if let Some(slot) = stage_slot(&mut stages, name) {
+                *slot = value;
+            }
+        }
+        rows.push(ScalingRow {
+            threads,
+            median_ms,
+            stages,
+        });
+    }
+    if rows.is_empty() {
+        return Err("no rows after the header".to_string());
+    }
+    Ok(rows)
 }
 
 /// Runs the tank once per thread count and writes the CSV and chart.
@@ -87,6 +163,19 @@ pub fn execute(args: &ScalingArgs) -> Result<String, String> {
     }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("--out {}: cannot create: {e}", args.out.display()))?;
+    let title = format!("tank res {}: ms per step against compute threads", args.res);
+    if let Some(path) = &args.from_csv {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("--from-csv {}: cannot read: {e}", path.display()))?;
+        let rows = parse_table(&text).map_err(|e| format!("--from-csv {}: {e}", path.display()))?;
+        draw(
+            &args.out.join("scaling.svg"),
+            &args.out.join("scaling.png"),
+            &title,
+            &rows,
+        )?;
+        return Ok(table(&rows));
+    }
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?;
     let mut rows = Vec::new();
     for &n in &args.threads {
@@ -126,7 +215,6 @@ pub fn execute(args: &ScalingArgs) -> Result<String, String> {
     }
     let csv = table(&rows);
     std::fs::write(args.out.join("scaling.csv"), &csv).map_err(|e| e.to_string())?;
-    let title = format!("tank res {}: ms per step against compute threads", args.res);
     draw(
         &args.out.join("scaling.svg"),
         &args.out.join("scaling.png"),
@@ -189,22 +277,20 @@ fn draw(svg: &Path, png: &Path, title: &str, rows: &[ScalingRow]) -> Result<(), 
             .margin(16)
             .x_label_area_size(40)
             .y_label_area_size(56)
-            // Room on the right for the legend, clear of the lines.
-            .build_cartesian_2d((0.8f32..xmax * 5.0).log_scale(), (ymin..ymax).log_scale())
+            // Room on the right for the legend, clear of the lines; ticks at the thread counts
+            // run (a log axis would otherwise put them at 1, 2, 5, 10, 20).
+            .build_cartesian_2d(
+                (0.8f32..xmax * 2.6)
+                    .log_scale()
+                    .with_key_points(threads.iter().map(|&t| t as f32).collect()),
+                (ymin..ymax).log_scale(),
+            )
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
             .x_desc("compute threads")
             .y_desc("ms per step")
-            // Ticks only at the thread counts run.
-            .x_label_formatter(&|v| {
-                let n = v.round();
-                if (v - n).abs() < 1e-3 && threads.contains(&(n as usize)) {
-                    format!("{n:.0}")
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&|v| format!("{v:.0}"))
             .y_label_formatter(&|v| super::charts::plain_label(*v))
             .draw()
             .map_err(|e| e.to_string())?;
@@ -283,5 +369,38 @@ mod tests {
         // Rows 20..=40 hold 20..=40: the median is 30.
         assert_eq!(median_step_ms(&csv), Some(30.0));
         assert!(parse_stages("nothing").is_none());
+    }
+
+    #[test]
+    fn a_scaling_table_reads_back_and_bad_ones_name_the_line() {
+        let mut stages = StageTimes::default();
+        (stages.separate, stages.project) = (2.5, 7.25);
+        let rows = [1, 16].map(|threads| ScalingRow {
+            threads,
+            median_ms: 20.0 / threads as f32,
+            stages,
+        });
+        let csv = table(&rows);
+        let back = parse_table(&csv).unwrap();
+        assert_eq!(table(&back), csv);
+        assert_eq!((back[1].threads, back[1].stages.project), (16, 7.25));
+        let header = csv.lines().next().unwrap();
+        for (bad, says) in [
+            (String::new(), "empty"),
+            ("threads,ms\n1,2\n".to_string(), "line 1"),
+            (format!("{header}\n"), "no rows"),
+            (
+                format!("{header}\n0,1,1,1,1,1,1,1,1,1,1\n"),
+                "line 2: threads",
+            ),
+            (
+                format!("{header}\n1,1,1,1,1,1,1,nan,1,1,1\n"),
+                "line 2: density",
+            ),
+            (format!("{header}\n1,1,1\n"), "line 2: 3 fields"),
+        ] {
+            let err = parse_table(&bad).unwrap_err();
+            assert!(err.contains(says), "{bad:?}: {err}");
+        }
     }
 }
