@@ -93,8 +93,9 @@ fn stage_slot<'a>(t: &'a mut StageTimes, name: &str) -> Option<&'a mut f32> {
 pub fn parse_table(csv: &str) -> Result<Vec<ScalingRow>, String> {
     let mut lines = csv.lines().enumerate();
     let header = table(&[]);
+    let header = header.trim_end();
     match lines.next() {
-        Some((_, h)) if h == header.trim_end() => {}
+        Some((_, h)) if h == header => {}
         Some((_, h)) => {
             return Err(format!(
                 "line 1: expected the header `{}`, found `{h}`",
@@ -103,7 +104,7 @@ pub fn parse_table(csv: &str) -> Result<Vec<ScalingRow>, String> {
         }
         None => return Err("the file is empty".to_string()),
     }
-    let names: Vec<&str> = header.trim_end().split(',').skip(2).collect();
+    let names: Vec<&str> = header.split(',').skip(2).collect();
     let mut rows = Vec::new();
     for (k, line) in lines.filter(|(_, l)| !l.trim().is_empty()) {
         let at = |what: String| format!("line {}: {what}", k + 1);
@@ -153,7 +154,8 @@ pub fn parse_table(csv: &str) -> Result<Vec<ScalingRow>, String> {
     Ok(rows)
 }
 
-/// Runs the tank once per thread count and writes the CSV and chart.
+/// Runs the tank once per thread count and writes the CSV and chart, or with `--from-csv`
+/// reads the rows back and writes only the chart; returns the table.
 pub fn execute(args: &ScalingArgs) -> Result<String, String> {
     if args.threads.is_empty() || args.threads.iter().any(|&n| !(1..=1024).contains(&n)) {
         return Err(format!(
@@ -163,19 +165,31 @@ pub fn execute(args: &ScalingArgs) -> Result<String, String> {
     }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("--out {}: cannot create: {e}", args.out.display()))?;
+    let rows = match &args.from_csv {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("--from-csv {}: cannot read: {e}", path.display()))?;
+            parse_table(&text).map_err(|e| format!("--from-csv {}: {e}", path.display()))?
+        }
+        None => {
+            let rows = run_each(args)?;
+            std::fs::write(args.out.join("scaling.csv"), table(&rows))
+                .map_err(|e| e.to_string())?;
+            rows
+        }
+    };
     let title = format!("tank res {}: ms per step against compute threads", args.res);
-    if let Some(path) = &args.from_csv {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("--from-csv {}: cannot read: {e}", path.display()))?;
-        let rows = parse_table(&text).map_err(|e| format!("--from-csv {}: {e}", path.display()))?;
-        draw(
-            &args.out.join("scaling.svg"),
-            &args.out.join("scaling.png"),
-            &title,
-            &rows,
-        )?;
-        return Ok(table(&rows));
-    }
+    draw(
+        &args.out.join("scaling.svg"),
+        &args.out.join("scaling.png"),
+        &title,
+        &rows,
+    )?;
+    Ok(table(&rows))
+}
+
+/// One `flipbox run --threads N` of the tank per thread count, read back.
+fn run_each(args: &ScalingArgs) -> Result<Vec<ScalingRow>, String> {
     let exe = std::env::current_exe().map_err(|e| format!("cannot find this binary: {e}"))?;
     let mut rows = Vec::new();
     for &n in &args.threads {
@@ -213,15 +227,7 @@ pub fn execute(args: &ScalingArgs) -> Result<String, String> {
             stages,
         });
     }
-    let csv = table(&rows);
-    std::fs::write(args.out.join("scaling.csv"), &csv).map_err(|e| e.to_string())?;
-    draw(
-        &args.out.join("scaling.svg"),
-        &args.out.join("scaling.png"),
-        &title,
-        &rows,
-    )?;
-    Ok(csv)
+    Ok(rows)
 }
 
 /// `scaling.csv`: threads, median ms per step, then the mean of each stage.

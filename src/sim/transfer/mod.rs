@@ -519,6 +519,22 @@ mod tests {
         );
     }
 
+    /// `velocities` (with zero matrices) after one grid → particles on `exec`, FLIP ratio 0.9.
+    fn gather(
+        grid: &MacGrid,
+        buffers: &mut SplatBuffers,
+        positions: &[Vec2],
+        velocities: &[Vec2],
+        transfer: Transfer,
+        exec: &impl Executor,
+    ) -> (Vec<Vec2>, Vec<Mat2>) {
+        let (mut v, mut a) = (velocities.to_vec(), vec![Mat2::ZERO; velocities.len()]);
+        grid_to_particles(
+            grid, buffers, positions, &mut v, &mut a, transfer, 0.9, exec,
+        );
+        (v, a)
+    }
+
     #[test]
     fn grid_to_particles_is_the_same_on_any_executor() {
         // A block of water with air above it and a few splash particles in the air, so the
@@ -539,52 +555,31 @@ mod tests {
             for (k, u) in grid.u.iter_mut().enumerate() {
                 *u += 0.01 * (k % 13) as f32;
             }
-            let gather = |exec: &dyn Fn(&mut [Vec2], &mut [Mat2])| {
-                let (mut v, mut a) = (velocities.clone(), affine.clone());
-                exec(&mut v, &mut a);
-                (v, a)
-            };
-            let mut buffers = SplatBuffers::default();
-            let serial = gather(&|v, a| {
-                grid_to_particles(
-                    &grid,
-                    &mut SplatBuffers::default(),
-                    &positions,
-                    v,
-                    a,
-                    transfer,
-                    0.9,
-                    &Serial,
-                )
-            });
-            let threaded = gather(&|v, a| {
-                grid_to_particles(
-                    &grid,
-                    &mut SplatBuffers::default(),
-                    &positions,
-                    v,
-                    a,
-                    transfer,
-                    0.9,
-                    &ScopedThreads,
-                )
-            });
+            let fresh = &mut SplatBuffers::default();
+            let serial = gather(&grid, fresh, &positions, &velocities, transfer, &Serial);
+            let fresh = &mut SplatBuffers::default();
+            let threaded = gather(
+                &grid,
+                fresh,
+                &positions,
+                &velocities,
+                transfer,
+                &ScopedThreads,
+            );
             assert_eq!(serial, threaded, "{transfer:?}");
             assert_ne!(serial.0, velocities, "{transfer:?}: nothing was gathered");
             // Packed again into buffers of the wrong length, the records are the same.
-            buffers.u_faces.resize(7, [9.0; 3]);
-            let (mut v, mut a) = (velocities.clone(), affine.clone());
-            grid_to_particles(
+            let mut reused = SplatBuffers::default();
+            reused.u_faces.resize(7, [9.0; 3]);
+            let again = gather(
                 &grid,
-                &mut buffers,
+                &mut reused,
                 &positions,
-                &mut v,
-                &mut a,
+                &velocities,
                 transfer,
-                0.9,
                 &ScopedThreads,
             );
-            assert_eq!((v, a), serial, "{transfer:?}: reused buffers");
+            assert_eq!(again, serial, "{transfer:?}: reused buffers");
         }
     }
 }
