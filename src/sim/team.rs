@@ -15,9 +15,16 @@
 //! from one kernel to the next it works on the same part of the grid, which stays in its core's
 //! cache; then it takes what others left. A helper that arrives late, or never, only leaves
 //! more for the others: the calling thread runs whatever is left.
+//!
+//! A claim is one compare-exchange on the job's own slot (each slot on its own cache line), not
+//! a lock: with a mutex around the batch, every thread took the lock at least twice a batch, so
+//! sixteen threads queued on one line for each 10–50 µs kernel. A helper still scanning the
+//! last batch may meet the next one's jobs as they open; that is harmless, because a slot opens
+//! only after the batch's job count is set, and a job only ever runs once, for whoever won it.
 
 use crate::sim::parallel::{Executor, Job};
 use std::any::Any;
+use std::cell::UnsafeCell;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
@@ -29,15 +36,29 @@ use std::time::{Duration, Instant};
 /// stages around it, which use the task pool's threads, lose at most this much of a core.
 pub const SPIN: Duration = Duration::from_micros(200);
 
-/// A batch of jobs with their borrows' lifetime erased (see [`Team::run`]); a claimed job's slot
-/// is empty.
-type Batch = Vec<Option<Job<'static>>>;
+/// Most jobs one batch posts at once; a larger batch is posted in groups of this many.
+pub const MAX_JOBS: usize = 128;
+
+/// One job's place in a batch, on its own cache line so that claims by different threads do
+/// not contend for one line.
+#[repr(align(64))]
+#[derive(Default)]
+struct Slot {
+    /// The epoch of the batch whose unclaimed job this slot holds; 0 once claimed (or never
+    /// filled). A thread owns the job once its compare-exchange turns this to 0.
+    open: AtomicU64,
+    /// The job, its borrows' lifetime erased (see [`Team::run`]). Written by the caller only
+    /// while `open` is 0 and every earlier job has finished; taken only by its claimer.
+    job: UnsafeCell<Option<Job<'static>>>,
+}
 
 /// What the caller and the helpers share.
 #[derive(Default)]
 struct Shared {
-    /// The jobs of the current batch not yet claimed.
-    queue: Mutex<Batch>,
+    /// The current batch's jobs, in its first `len` slots.
+    slots: Box<[Slot]>,
+    /// Jobs in the current batch.
+    len: AtomicUsize,
     /// The calling thread and the helpers.
     threads: usize,
     /// Jobs not yet finished; the caller returns when it reaches zero.
@@ -55,24 +76,42 @@ struct Shared {
     panic: Mutex<Option<Box<dyn Any + Send>>>,
 }
 
+// SAFETY: a slot's job is written by the caller only while no thread can claim it (its `open`
+// is 0, and the caller posts only after every job of the last batch finished, so no claimer
+// still holds one), and read only by the one thread whose compare-exchange on `open` won it.
+unsafe impl Sync for Shared {}
+
 /// Locks `m`, ignoring poisoning: every critical section here leaves its data consistent.
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 impl Shared {
-    /// Claims, for thread `me`, the first job left from the start of its share onwards.
-    fn claim(&self, me: usize) -> Option<Job<'static>> {
-        let mut queue = lock(&self.queue);
-        let n = queue.len();
-        let start = me * n / self.threads;
-        (0..n).find_map(|d| queue[(start + d) % n].take())
-    }
-
-    /// Runs jobs for thread `me` until none is left, catching a panic so that `pending` still
-    /// counts down.
+    /// Runs jobs for thread `me` until none is left to claim, catching a panic so that
+    /// `pending` still counts down. A helper that arrives after the batch is done (or while the
+    /// next one is posted) finds nothing open, or jobs of the next batch, which are as good.
     fn work(&self, me: usize) {
-        while let Some(job) = self.claim(me) {
+        let n = self.len.load(Ordering::Acquire).min(self.slots.len());
+        if n == 0 {
+            return;
+        }
+        // Start at this thread's own share of the batch, then take what others left.
+        let start = me * n / self.threads.max(1);
+        for d in 0..n {
+            let slot = &self.slots[(start + d) % n];
+            let epoch = slot.open.load(Ordering::Relaxed);
+            if epoch == 0
+                || slot
+                    .open
+                    .compare_exchange(epoch, 0, Ordering::Acquire, Ordering::Relaxed)
+                    .is_err()
+            {
+                continue;
+            }
+            // SAFETY: the compare-exchange made this thread the job's only owner (see `Shared`).
+            let Some(job) = (unsafe { (*slot.job.get()).take() }) else {
+                continue;
+            };
             if let Err(payload) = catch_unwind(AssertUnwindSafe(job)) {
                 lock(&self.panic).get_or_insert(payload);
             }
@@ -165,6 +204,7 @@ impl Team {
     /// out, which only makes the team smaller.
     pub fn new(threads: usize) -> Self {
         let shared = Arc::new(Shared {
+            slots: (0..MAX_JOBS).map(|_| Slot::default()).collect(),
             threads: threads.max(1),
             ..Shared::default()
         });
@@ -183,6 +223,48 @@ impl Team {
             running: Mutex::new(()),
         }
     }
+
+    /// Posts up to [`MAX_JOBS`] jobs as one batch, helps run them, and returns when all have
+    /// finished. The caller holds `running`.
+    fn post<'a>(&self, jobs: Vec<Job<'a>>) {
+        let shared = &*self.shared;
+        let epoch = shared.epoch.load(Ordering::Relaxed) + 1;
+        let n = jobs.len();
+        debug_assert!(n <= shared.slots.len());
+        // Counted before the first slot opens: a helper still scanning the last batch may claim
+        // a job of this one as soon as it opens.
+        shared.pending.store(n, Ordering::Relaxed);
+        for (slot, job) in shared.slots.iter().zip(jobs) {
+            // SAFETY: only the lifetime changes. Every job is run and dropped before this
+            // function returns: `pending` counts a job down only after it finished (or
+            // panicked), and the loop below returns only when `pending` is zero, so no borrow
+            // outlives `'a`.
+            let job = unsafe { std::mem::transmute::<Job<'a>, Job<'static>>(job) };
+            debug_assert_eq!(slot.open.load(Ordering::Relaxed), 0);
+            // SAFETY: the slot is closed (every job of the last batch was claimed and has
+            // finished), so no other thread reads or writes its job now (see `Shared`).
+            unsafe { *slot.job.get() = Some(job) };
+            slot.open.store(epoch, Ordering::Release);
+        }
+        shared.len.store(n, Ordering::Release);
+        shared.announce();
+        // The caller helps (a panic in its jobs is caught like a helper's), then waits for the
+        // jobs the helpers claimed.
+        shared.work(0);
+        let mut spins = 0u32;
+        while shared.pending.load(Ordering::Acquire) != 0 {
+            std::hint::spin_loop();
+            spins = spins.wrapping_add(1);
+            // A helper descheduled mid-job: let it have the core.
+            if spins.is_multiple_of(64) {
+                std::thread::yield_now();
+            }
+        }
+        let caught = lock(&shared.panic).take();
+        if let Some(payload) = caught {
+            resume_unwind(payload);
+        }
+    }
 }
 
 impl Executor for Team {
@@ -192,33 +274,11 @@ impl Executor for Team {
             return;
         }
         let _one_batch = lock(&self.running);
-        let n = jobs.len();
-        // SAFETY: only the lifetime changes. Every job is run and dropped before this function
-        // returns: `pending` counts a job down only after it finished (or panicked), and the
-        // loop below returns only when `pending` is zero, so no borrow outlives `'a`.
-        let jobs = unsafe { std::mem::transmute::<Vec<Job<'a>>, Vec<Job<'static>>>(jobs) };
-        {
-            let mut queue = lock(&self.shared.queue);
-            debug_assert!(queue.iter().all(Option::is_none));
-            self.shared.pending.store(n, Ordering::Relaxed);
-            *queue = jobs.into_iter().map(Some).collect();
-        }
-        self.shared.announce();
-        // The caller helps (a panic in its jobs is caught like a helper's), then waits for the
-        // jobs the helpers claimed.
-        self.shared.work(0);
-        let mut spins = 0u32;
-        while self.shared.pending.load(Ordering::Acquire) != 0 {
-            std::hint::spin_loop();
-            spins = spins.wrapping_add(1);
-            // A helper descheduled mid-job: let it have the core.
-            if spins.is_multiple_of(64) {
-                std::thread::yield_now();
-            }
-        }
-        let caught = lock(&self.shared.panic).take();
-        if let Some(payload) = caught {
-            resume_unwind(payload);
+        let mut jobs = jobs;
+        while !jobs.is_empty() {
+            let rest = jobs.split_off(jobs.len().min(MAX_JOBS));
+            self.post(jobs);
+            jobs = rest;
         }
     }
 
@@ -275,6 +335,40 @@ mod tests {
             let got = batch(&team, n);
             let want: Vec<u32> = (1..=n as u32).collect();
             assert_eq!(got, want, "round {round}");
+        }
+    }
+
+    #[test]
+    fn a_batch_larger_than_the_slots_runs_every_job_once() {
+        let team = Team::new(3);
+        for n in [MAX_JOBS, MAX_JOBS + 1, 2 * MAX_JOBS + 5] {
+            let want: Vec<u32> = (1..=n as u32).collect();
+            assert_eq!(batch(&team, n), want, "{n} jobs");
+        }
+    }
+
+    #[test]
+    fn a_team_larger_than_the_machine_runs_every_job_once() {
+        // More threads than this machine has cores, and batch after batch: a helper still
+        // scanning one batch meets the next one's jobs as they open, and must count them as
+        // the caller does. A miscount would leave the caller waiting for ever, so the rounds
+        // run on their own thread and the test waits for them with a deadline.
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let team = Team::new(8);
+            for round in 0..100_000 {
+                let n = 2 + round % 39;
+                let want: Vec<u32> = (1..=n as u32).collect();
+                if batch(&team, n) != want {
+                    let _ = done.send(Err(format!("round {round}: a job ran twice or never")));
+                    return;
+                }
+            }
+            let _ = done.send(Ok(()));
+        });
+        match finished.recv_timeout(Duration::from_secs(60)) {
+            Ok(result) => result.unwrap(),
+            Err(_) => panic!("a batch never finished: its jobs were miscounted"),
         }
     }
 
