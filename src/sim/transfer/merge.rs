@@ -3,11 +3,13 @@
 //!
 //! Written per stretch of faces that the same chunks cover, so that a stretch stays in cache
 //! while its chunks are added and every vector is written once, FLIP's reference (`u_prev`,
-//! `v_prev`) included.
+//! `v_prev`) included. Both components run at once on the pool, each cut into a fixed number of
+//! face ranges: a face's sum is the same whoever computes it, so the cut changes no bit.
 
 use super::ChunkSplat;
 use crate::sim::MacGrid;
 use crate::sim::cpu::avx2_twins;
+use crate::sim::parallel::{Executor, Job, split_at_bounds};
 
 /// The chunks' face sums, added into the grid in chunk order and divided by their weights; the
 /// result is also FLIP's reference (`u_prev`, `v_prev`).
@@ -17,7 +19,7 @@ use crate::sim::cpu::avx2_twins;
 /// chunks are added, and the vectors are written once instead of cleared, summed, divided and
 /// copied in four passes. Each face still starts from zero and adds its chunks in chunk order, so
 /// the sums are the same bits.
-pub(super) fn merge_velocities(grid: &mut MacGrid, chunks: &[ChunkSplat]) {
+pub(super) fn merge_velocities(grid: &mut MacGrid, chunks: &[ChunkSplat], exec: &impl Executor) {
     let nx = grid.nx;
     let bands: Vec<(usize, usize)> = chunks
         .iter()
@@ -28,46 +30,69 @@ pub(super) fn merge_velocities(grid: &mut MacGrid, chunks: &[ChunkSplat]) {
         .collect();
     let u: Vec<&[[f32; 2]]> = chunks.iter().map(|acc| &acc.u[..]).collect();
     let v: Vec<&[[f32; 2]]> = chunks.iter().map(|acc| &acc.v[..]).collect();
-    merge_component(
-        &mut grid.u,
-        &mut grid.u_weight,
-        &mut grid.u_prev,
-        &bands,
-        &u,
-    );
-    merge_component(
-        &mut grid.v,
-        &mut grid.v_weight,
-        &mut grid.v_prev,
-        &bands,
-        &v,
-    );
+    // Both components at once, each cut into `PARTS` ranges of faces; a face's sum never
+    // depends on the cut.
+    let mut jobs: Vec<Job> = Vec::with_capacity(2 * PARTS);
+    for (out, weight, prev, sums) in [
+        (&mut grid.u, &mut grid.u_weight, &mut grid.u_prev, u),
+        (&mut grid.v, &mut grid.v_weight, &mut grid.v_prev, v),
+    ] {
+        let n = out.len();
+        assert!(weight.len() == n && prev.len() == n);
+        assert!(
+            bands.iter().all(|&(at, len)| at + len <= n),
+            "a chunk's band leaves the grid"
+        );
+        let parts = if n < PARALLEL_FACES { 1 } else { PARTS };
+        let bounds: Vec<usize> = (0..=parts).map(|k| n * k / parts).collect();
+        let pieces = split_at_bounds(out, &bounds)
+            .into_iter()
+            .zip(split_at_bounds(weight, &bounds))
+            .zip(split_at_bounds(prev, &bounds));
+        for (k, ((o, w), p)) in pieces.enumerate() {
+            let (bands, sums, start) = (&bands, sums.clone(), bounds[k]);
+            jobs.push(Box::new(move || {
+                merge_component(o, w, p, start, bands, &sums)
+            }));
+        }
+    }
+    exec.run(jobs);
 }
 
-/// [`merge_velocities`] for one face vector: `sums[k]` is chunk `k`'s `(Σ w·u, Σ w)` from face
-/// `bands[k].0` on.
+/// Ranges of faces each component's merge is cut into: a fixed number, whatever the threads.
+const PARTS: usize = 8;
+
+/// Face vectors shorter than this are merged in one piece.
+const PARALLEL_FACES: usize = 16_384;
+
+/// [`merge_velocities`] for faces `start..start + out.len()` of one face vector: `sums[k]` is
+/// chunk `k`'s `(Σ w·u, Σ w)` from face `bands[k].0` on.
 fn merge_component(
     out: &mut [f32],
     weight: &mut [f32],
     prev: &mut [f32],
+    start: usize,
     bands: &[(usize, usize)],
     sums: &[&[[f32; 2]]],
 ) {
     let n = out.len();
+    let end = start + n;
     assert!(weight.len() == n && prev.len() == n && bands.len() == sums.len());
-    let mut cuts = vec![0, n];
+    // The stretches: where any band starts or ends inside this range.
+    let mut cuts = vec![start, end];
     for (&(at, len), s) in bands.iter().zip(sums) {
-        assert!(
-            s.len() == len && at + len <= n,
-            "a chunk's band leaves the grid"
-        );
-        cuts.extend([at, at + len]);
+        assert!(s.len() == len, "a chunk's sums do not match its band");
+        cuts.extend([at, at + len].into_iter().filter(|&c| start < c && c < end));
     }
     cuts.sort_unstable();
     cuts.dedup();
     for w in cuts.windows(2) {
         let (a, b) = (w[0], w[1]);
-        let (o, wt, pr) = (&mut out[a..b], &mut weight[a..b], &mut prev[a..b]);
+        let (o, wt, pr) = (
+            &mut out[a - start..b - start],
+            &mut weight[a - start..b - start],
+            &mut prev[a - start..b - start],
+        );
         let mut first = true;
         for (&(at, len), s) in bands.iter().zip(sums) {
             if at <= a && b <= at + len {
@@ -128,10 +153,19 @@ avx2_twins! {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::parallel::{ScopedThreads, Serial};
 
     #[test]
     fn merging_bands_in_stretches_gives_the_bits_of_clear_add_and_divide() {
-        let (nx, ny) = (13, 40);
+        // A small grid (one piece) and one long enough to be cut into ranges, on one thread and
+        // on several.
+        for (nx, ny, scale) in [(13, 40, 1), (131, 200, 5)] {
+            merge_case(nx, ny, scale, &Serial);
+            merge_case(nx, ny, scale, &ScopedThreads);
+        }
+    }
+
+    fn merge_case(nx: usize, ny: usize, scale: usize, exec: &impl Executor) {
         let mut grid = MacGrid::new(nx, ny, 0.1);
         let n = grid.u.len();
         // Bands that overlap, nest, leave rows uncovered and touch the grid's ends; sums with
@@ -141,6 +175,7 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(k, &(r0, r1))| {
+                let (r0, r1) = (r0 * scale, r1 * scale);
                 let len = ((r1 - r0) * nx).min(n - r0 * nx);
                 let sums = |salt: usize| -> Vec<[f32; 2]> {
                     (0..len)
@@ -176,10 +211,11 @@ mod tests {
             out.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
         };
         grid.u_prev.fill(7.0);
-        merge_velocities(&mut grid, &chunks);
+        grid.u.fill(3.0);
+        merge_velocities(&mut grid, &chunks, exec);
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
-        assert_eq!(bits(&grid.u), naive(|a| &a.u));
-        assert_eq!(bits(&grid.v), naive(|a| &a.v));
+        assert_eq!(bits(&grid.u), naive(|a| &a.u), "{nx}×{ny}");
+        assert_eq!(bits(&grid.v), naive(|a| &a.v), "{nx}×{ny}");
         assert_eq!(
             bits(&grid.u_prev),
             bits(&grid.u),

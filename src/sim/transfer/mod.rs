@@ -108,7 +108,7 @@ pub fn particles_to_grid(
     // FLIP's reference is the splatted field *before* the walls act, so the change a wall or a
     // moving obstacle imposes on a face reaches the particles like the pressure's does: the
     // merge writes it beside the grid's velocities.
-    merge::merge_velocities(grid, &buffers.chunks);
+    merge::merge_velocities(grid, &buffers.chunks, exec);
     grid.enforce_solid_velocities();
     reset_cell_types(grid);
     for acc in &buffers.chunks {
