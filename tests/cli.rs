@@ -232,26 +232,21 @@ fn scaling_writes_one_row_per_thread_count() {
     assert!(stderr(&bad).contains("--threads"), "{}", stderr(&bad));
     // The chart again from that CSV, elsewhere, without running and without writing a CSV.
     let redraw = scratch("scaling-redraw");
-    let csv_path = dir.join("scaling.csv");
-    let again = flipbox(&[
-        "scaling",
-        "--from-csv",
-        csv_path.to_str().unwrap(),
-        "--out",
-        redraw.to_str().unwrap(),
-    ]);
+    let from_csv = |csv: &std::path::Path| {
+        flipbox(&[
+            "scaling",
+            "--from-csv",
+            csv.to_str().unwrap(),
+            "--out",
+            redraw.to_str().unwrap(),
+        ])
+    };
+    let again = from_csv(&dir.join("scaling.csv"));
     assert_eq!(again.status.code(), Some(0), "{}", stderr(&again));
     assert!(redraw.join("scaling.png").exists() && redraw.join("scaling.svg").exists());
     assert!(!redraw.join("scaling.csv").exists());
     std::fs::write(redraw.join("broken.csv"), "threads,median_step_ms\n1,x\n").unwrap();
-    let broken = redraw.join("broken.csv");
-    let bad = flipbox(&[
-        "scaling",
-        "--from-csv",
-        broken.to_str().unwrap(),
-        "--out",
-        redraw.to_str().unwrap(),
-    ]);
+    let bad = from_csv(&redraw.join("broken.csv"));
     assert_eq!(bad.status.code(), Some(2));
     assert!(
         stderr(&bad).contains("--from-csv") && stderr(&bad).contains("line 1"),

@@ -9,7 +9,7 @@
 use super::ChunkSplat;
 use crate::sim::MacGrid;
 use crate::sim::cpu::avx2_twins;
-use crate::sim::parallel::{Executor, Job, split_at_bounds};
+use crate::sim::parallel::{CHUNKS, Executor, Job, chunk_bounds, split_at_bounds};
 
 /// The chunks' face sums, added into the grid in chunk order and divided by their weights; the
 /// result is also FLIP's reference (`u_prev`, `v_prev`).
@@ -30,9 +30,10 @@ pub(super) fn merge_velocities(grid: &mut MacGrid, chunks: &[ChunkSplat], exec: 
         .collect();
     let u: Vec<&[[f32; 2]]> = chunks.iter().map(|acc| &acc.u[..]).collect();
     let v: Vec<&[[f32; 2]]> = chunks.iter().map(|acc| &acc.v[..]).collect();
-    // Both components at once, each cut into `PARTS` ranges of faces; a face's sum never
+    // Both components at once, each cut into the chunks' ranges of faces; a face's sum never
     // depends on the cut.
-    let mut jobs: Vec<Job> = Vec::with_capacity(2 * PARTS);
+    let (bands, u, v) = (&bands, &u, &v);
+    let mut jobs: Vec<Job> = Vec::with_capacity(2 * CHUNKS);
     for (out, weight, prev, sums) in [
         (&mut grid.u, &mut grid.u_weight, &mut grid.u_prev, u),
         (&mut grid.v, &mut grid.v_weight, &mut grid.v_prev, v),
@@ -43,24 +44,24 @@ pub(super) fn merge_velocities(grid: &mut MacGrid, chunks: &[ChunkSplat], exec: 
             bands.iter().all(|&(at, len)| at + len <= n),
             "a chunk's band leaves the grid"
         );
-        let parts = if n < PARALLEL_FACES { 1 } else { PARTS };
-        let bounds: Vec<usize> = (0..=parts).map(|k| n * k / parts).collect();
+        let bounds: Vec<usize> = if n < PARALLEL_FACES {
+            vec![0, n]
+        } else {
+            chunk_bounds(n).to_vec()
+        };
         let pieces = split_at_bounds(out, &bounds)
             .into_iter()
             .zip(split_at_bounds(weight, &bounds))
             .zip(split_at_bounds(prev, &bounds));
         for (k, ((o, w), p)) in pieces.enumerate() {
-            let (bands, sums, start) = (&bands, sums.clone(), bounds[k]);
+            let start = bounds[k];
             jobs.push(Box::new(move || {
-                merge_component(o, w, p, start, bands, &sums)
+                merge_component(o, w, p, start, bands, sums)
             }));
         }
     }
     exec.run(jobs);
 }
-
-/// Ranges of faces each component's merge is cut into: a fixed number, whatever the threads.
-const PARTS: usize = 8;
 
 /// Face vectors shorter than this are merged in one piece.
 const PARALLEL_FACES: usize = 16_384;
