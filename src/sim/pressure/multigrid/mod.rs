@@ -31,7 +31,7 @@ mod smooth;
 mod transfers;
 
 use crate::sim::parallel::Executor;
-use smooth::{residual, sweep};
+use smooth::{residual, sweep_pair};
 use transfers::{prolong, restrict};
 
 /// Pre- and post-smoothing sweeps (each a red and a black half-sweep) per level.
@@ -131,13 +131,11 @@ impl Multigrid {
             level.x.fill(0.0);
             let sweeps = if last { COARSE_SWEEPS } else { SMOOTHING };
             for _ in 0..sweeps {
-                sweep(level, true, exec);
-                sweep(level, false, exec);
+                sweep_pair(level, true, exec);
             }
             if last {
                 for _ in 0..sweeps {
-                    sweep(level, false, exec);
-                    sweep(level, true, exec);
+                    sweep_pair(level, false, exec);
                 }
                 return;
             }
@@ -154,8 +152,7 @@ impl Multigrid {
         }
         let level = &mut self.levels[l];
         for _ in 0..SMOOTHING {
-            sweep(level, false, exec);
-            sweep(level, true, exec);
+            sweep_pair(level, false, exec);
         }
     }
 }

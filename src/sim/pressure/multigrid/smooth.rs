@@ -1,5 +1,10 @@
 //! Smoothing: red-black Gauss–Seidel half-sweeps and the residual, row by row.
 //!
+//! The half-sweeps run in pairs ([`sweep_pair`]): row `j` of one colour, then row `j − 1` of the
+//! other, so that a pair reads the level's vectors once, not twice, and starts one batch of jobs
+//! instead of two (one core: `project` 8.18 → 7.90 ms a step at res 200, four interleaved pairs;
+//! the same bits).
+//!
 //! Each row is swept densely over its *span*, from its first fluid cell to its last, instead of
 //! through a list of cell indices: the loads are contiguous, so where the CPU has AVX2 eight
 //! cells go through one register (the binary targets baseline x86-64, so the kernel is chosen at
@@ -56,67 +61,157 @@ pub(super) fn parallel(level: &Level, exec: &impl Executor, kernels: Kernels) ->
 /// Runs `row(j, shared)` for every row with a span, in bands of rows on `exec` when the level
 /// is big; `shared` says whether another band's job may read row `j` meanwhile (the first and
 /// last row of a band, when the bands run in parallel).
-fn for_rows(
-    level: &Level,
-    exec: &impl Executor,
-    kernels: Kernels,
-    row: impl Fn(usize, bool) + Sync,
-) {
-    let ny = level.ny;
-    if !parallel(level, exec, kernels) {
+fn for_rows(ny: usize, parallel: bool, exec: &impl Executor, row: impl Fn(usize, bool) + Sync) {
+    if !parallel {
         (1..ny - 1).for_each(|j| row(j, false));
         return;
     }
     let row = &row;
-    let per = (ny - 2).div_ceil(PIECES);
-    let jobs: Vec<Job> = (1..ny - 1)
-        .step_by(per)
-        .map(|j0| {
-            let j1 = (j0 + per).min(ny - 1);
+    let jobs: Vec<Job> = bands_of(ny)
+        .into_iter()
+        .map(|(j0, j1)| {
             Box::new(move || (j0..j1).for_each(|j| row(j, j == j0 || j + 1 == j1))) as Job
         })
         .collect();
     exec.run(jobs);
 }
 
-/// One Gauss–Seidel half-sweep over the red (`(i + j)` even) or black cells, in place.
+/// One Gauss–Seidel half-sweep over the red (`(i + j)` even) or black cells, in place: the
+/// reference that [`sweep_pair`] is tested against.
 ///
 /// A cell's update reads only its four neighbours, which are of the other colour (or outside the
 /// fluid, where `x` stays zero), so the cells of one colour can be updated in any order or all at
 /// once with the same result.
+#[cfg(test)]
 pub(super) fn sweep(level: &mut Level, red: bool, exec: &impl Executor) {
     sweep_with(level, red, exec, Kernels::best(exec));
 }
 
 /// [`sweep`] with the given kernels.
+#[cfg(test)]
 fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kernels) {
-    let want = if red { 0 } else { 1 };
-    let nx = level.nx;
-    // Every span lies inside the level's solid ring, so all neighbours are in bounds.
-    assert!(level.x.len() == nx * level.ny && level.b.len() == level.x.len());
-    assert!(level.inv_diag.len() == level.x.len() && level.spans.len() == level.ny);
+    let (ny, par) = (level.ny, parallel(level, exec, kernels));
+    let half = HalfSweep::new(level, kernels);
     // Jobs write their own rows only (of one colour) and read only the other colour.
-    let x = SharedMut::new(&mut level.x);
-    let (b, inv, spans) = (&level.b[..], &level.inv_diag[..], &level.spans[..]);
-    let fast = kernels.avx2;
-    // A row may store whole blocks of eight (its other colour's cells written back unchanged),
-    // except a row that another band's job reads meanwhile: that one stores only its colour.
-    for_rows(level, exec, kernels, |j, shared| {
-        let [lo, hi] = spans[j].map(|v| v as usize);
+    for_rows(ny, par, exec, |j, shared| {
+        // SAFETY: this row's job alone writes its cells of this colour; whole blocks only
+        // where no other job reads the row (`shared`).
+        unsafe { half.row(j, red, shared) }
+    });
+}
+
+/// Two half-sweeps, the red one first if `red_first`: the same bits as
+/// `sweep(red_first)` then `sweep(!red_first)`, in one pass over the rows.
+///
+/// Row `j − 1`'s second colour needs only rows `j − 2 ..= j` of the first, so each job updates
+/// row `j` of the first colour and then row `j − 1` of the second, while those rows are still in
+/// cache: the level's vectors stream through once per pair instead of twice (a half-sweep of the
+/// res-200 tank's finest level reads about 1 MB, more than a core's L2), and one batch of jobs
+/// starts instead of two. A band's first and last rows need the neighbouring bands' first colour,
+/// so their second colour waits until every job is done and then runs on the caller (two rows a
+/// band).
+pub(super) fn sweep_pair(level: &mut Level, red_first: bool, exec: &impl Executor) {
+    sweep_pair_with(level, red_first, exec, Kernels::best(exec));
+}
+
+/// [`sweep_pair`] with the given kernels.
+fn sweep_pair_with(level: &mut Level, red_first: bool, exec: &impl Executor, kernels: Kernels) {
+    let (ny, par) = (level.ny, parallel(level, exec, kernels));
+    let half = HalfSweep::new(level, kernels);
+    let (first, second) = (red_first, !red_first);
+    let band = |j0: usize, j1: usize, shared: bool| {
+        for j in j0..j1 {
+            // SAFETY: rows `j0..j1` are this job's; only its first and last row are read by
+            // other jobs meanwhile (`shared`), and those get only masked stores of the first
+            // colour here. The second colour's rows `j0 + 1 ..= j1 − 2` read the first colour
+            // of rows `j0..j1` alone, all of them this job's and already updated.
+            unsafe {
+                half.row(j, first, shared && (j == j0 || j + 1 == j1));
+                if j >= j0 + 2 {
+                    half.row(j - 1, second, false);
+                }
+            }
+        }
+    };
+    if !par {
+        band(1, ny - 1, false);
+        // SAFETY: the last row's neighbours are all updated; one thread.
+        unsafe { half.row(ny - 2, second, false) };
+        if ny - 1 > 2 {
+            // SAFETY: as above.
+            unsafe { half.row(1, second, false) };
+        }
+        return;
+    }
+    let bands = bands_of(ny);
+    let band = &band;
+    let jobs: Vec<Job> = bands
+        .iter()
+        .map(|&(j0, j1)| Box::new(move || band(j0, j1, true)) as Job)
+        .collect();
+    exec.run(jobs);
+    for &(j0, j1) in &bands {
+        // SAFETY: every job has finished; the caller alone runs these rows.
+        unsafe {
+            half.row(j0, second, false);
+            if j1 - 1 > j0 {
+                half.row(j1 - 1, second, false);
+            }
+        }
+    }
+}
+
+/// A level's vectors for half-sweeps of single rows.
+struct HalfSweep<'a> {
+    x: SharedMut,
+    b: &'a [f32],
+    inv: &'a [f32],
+    spans: &'a [[u32; 2]],
+    nx: usize,
+    fast: bool,
+    _x: std::marker::PhantomData<&'a mut [f32]>,
+}
+
+impl<'a> HalfSweep<'a> {
+    fn new(level: &'a mut Level, kernels: Kernels) -> Self {
+        let nx = level.nx;
+        // Every span lies inside the level's solid ring, so all neighbours are in bounds.
+        assert!(level.x.len() == nx * level.ny && level.b.len() == level.x.len());
+        assert!(level.inv_diag.len() == level.x.len() && level.spans.len() == level.ny);
+        Self {
+            x: SharedMut::new(&mut level.x),
+            b: &level.b,
+            inv: &level.inv_diag,
+            spans: &level.spans,
+            nx,
+            fast: kernels.avx2,
+            _x: std::marker::PhantomData,
+        }
+    }
+
+    /// Updates row `j`'s cells of one colour. `shared`: another thread reads this row
+    /// meanwhile, so only this colour's cells are stored (masked), never whole blocks.
+    ///
+    /// # Safety
+    /// No other thread may access row `j`'s cells of this colour, or write its neighbours'
+    /// cells of the other colour, during the call; where `shared` is false, no other thread
+    /// may access row `j` at all.
+    unsafe fn row(&self, j: usize, red: bool, shared: bool) {
+        let nx = self.nx;
+        let [lo, hi] = self.spans[j].map(|v| v as usize);
         if lo >= hi {
             return;
         }
         debug_assert!(lo >= 1 && hi < nx);
+        let want = if red { 0 } else { 1 };
         // SAFETY: `1 <= lo < hi <= nx − 1` and `1 <= j < ny − 1` (the ring), so every cell and
-        // neighbour touched is inside the vectors (asserted to be `nx·ny` long). This row's job
-        // alone writes its cells of colour `want`; the neighbours it reads are of the other
-        // colour, which no job writes in this half-sweep (a whole-block store, which rewrites
-        // them, is used only in rows no other job reads).
+        // neighbour touched is inside the vectors (asserted to be `nx·ny` long); the caller's
+        // contract covers the other threads.
         unsafe {
             let row = Row {
-                x: x.ptr(),
-                b: b.as_ptr(),
-                inv: inv.as_ptr(),
+                x: self.x.ptr(),
+                b: self.b.as_ptr(),
+                inv: self.inv.as_ptr(),
                 nx,
                 first: j * nx + lo,
                 end: j * nx + hi,
@@ -125,14 +220,22 @@ fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kerne
                 whole: !shared,
             };
             #[cfg(target_arch = "x86_64")]
-            if fast {
+            if self.fast {
                 row.sweep_avx2();
                 return;
             }
-            let _ = fast;
             row.sweep_from(row.first);
         }
-    });
+    }
+}
+
+/// The bands of rows that [`for_rows`] hands out: `(first, end)` of each.
+fn bands_of(ny: usize) -> Vec<(usize, usize)> {
+    let per = (ny - 2).div_ceil(PIECES);
+    (1..ny - 1)
+        .step_by(per)
+        .map(|j0| (j0, (j0 + per).min(ny - 1)))
+        .collect()
 }
 
 /// `r ← b − A·x` over each row's span (zero at the span's cells that are not fluid).
@@ -156,7 +259,8 @@ fn residual_with(level: &mut Level, exec: &impl Executor, kernels: Kernels) {
         &level.spans[..],
     );
     let fast = kernels.avx2;
-    for_rows(level, exec, kernels, |j, _| {
+    let (ny, par) = (level.ny, parallel(level, exec, kernels));
+    for_rows(ny, par, exec, |j, _| {
         let [lo, hi] = spans[j].map(|v| v as usize);
         if lo >= hi {
             return;
@@ -448,6 +552,48 @@ mod tests {
             if kind[c] != super::super::FLUID {
                 assert_eq!(x[c], 0.0, "x at non-fluid cell {c}");
                 assert_eq!(r[c], 0.0, "residual at non-fluid cell {c}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_pair_of_half_sweeps_is_both_half_sweeps_bit_for_bit_on_every_kernel_and_executor() {
+        let portable = Kernels {
+            avx2: false,
+            parallel_span: usize::MAX,
+        };
+        let best = Kernels::best(&Serial);
+        let banded = |k: Kernels| Kernels {
+            parallel_span: 0,
+            ..k
+        };
+        for red_first in [true, false] {
+            let mut reference = holey_level();
+            sweep_with(&mut reference, red_first, &Serial, portable);
+            sweep_with(&mut reference, !red_first, &Serial, portable);
+            for (kernels, threads) in [
+                (portable, false),
+                (best, false),
+                (banded(portable), true),
+                (banded(best), true),
+            ] {
+                let mut level = holey_level();
+                if threads {
+                    // A team of three whatever the machine, so the bands run beside each other.
+                    let team = crate::sim::team::Team::new(3);
+                    assert!(parallel(&level, &team, kernels));
+                    sweep_pair_with(&mut level, red_first, &team, kernels);
+                } else {
+                    sweep_pair_with(&mut level, red_first, &Serial, kernels);
+                }
+                assert!(
+                    level
+                        .x
+                        .iter()
+                        .zip(&reference.x)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "red first {red_first}: x differs with {kernels:?}, threads {threads}"
+                );
             }
         }
     }
