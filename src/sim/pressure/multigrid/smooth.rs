@@ -68,7 +68,6 @@ fn for_rows(ny: usize, parallel: bool, exec: &impl Executor, row: impl Fn(usize,
     }
     let row = &row;
     let jobs: Vec<Job> = bands_of(ny)
-        .into_iter()
         .map(|(j0, j1)| {
             Box::new(move || (j0..j1).for_each(|j| row(j, j == j0 || j + 1 == j1))) as Job
         })
@@ -133,24 +132,8 @@ fn sweep_pair_with(level: &mut Level, red_first: bool, exec: &impl Executor, ker
             }
         }
     };
-    if !par {
-        band(1, ny - 1, false);
-        // SAFETY: the last row's neighbours are all updated; one thread.
-        unsafe { half.row(ny - 2, second, false) };
-        if ny - 1 > 2 {
-            // SAFETY: as above.
-            unsafe { half.row(1, second, false) };
-        }
-        return;
-    }
-    let bands = bands_of(ny);
-    let band = &band;
-    let jobs: Vec<Job> = bands
-        .iter()
-        .map(|&(j0, j1)| Box::new(move || band(j0, j1, true)) as Job)
-        .collect();
-    exec.run(jobs);
-    for &(j0, j1) in &bands {
+    // The second colour of a band's first and last rows, once every band's first colour is done.
+    let finish = |j0: usize, j1: usize| {
         // SAFETY: every job has finished; the caller alone runs these rows.
         unsafe {
             half.row(j0, second, false);
@@ -158,7 +141,19 @@ fn sweep_pair_with(level: &mut Level, red_first: bool, exec: &impl Executor, ker
                 half.row(j1 - 1, second, false);
             }
         }
+    };
+    if !par {
+        // One thread: the whole level is one band.
+        band(1, ny - 1, false);
+        finish(1, ny - 1);
+        return;
     }
+    let band = &band;
+    let jobs: Vec<Job> = bands_of(ny)
+        .map(|(j0, j1)| Box::new(move || band(j0, j1, true)) as Job)
+        .collect();
+    exec.run(jobs);
+    bands_of(ny).for_each(|(j0, j1)| finish(j0, j1));
 }
 
 /// A level's vectors for half-sweeps of single rows.
@@ -229,13 +224,12 @@ impl<'a> HalfSweep<'a> {
     }
 }
 
-/// The bands of rows that [`for_rows`] hands out: `(first, end)` of each.
-fn bands_of(ny: usize) -> Vec<(usize, usize)> {
+/// The bands of rows that [`for_rows`] and [`sweep_pair`] hand out: `(first, end)` of each.
+fn bands_of(ny: usize) -> impl Iterator<Item = (usize, usize)> {
     let per = (ny - 2).div_ceil(PIECES);
     (1..ny - 1)
         .step_by(per)
-        .map(|j0| (j0, (j0 + per).min(ny - 1)))
-        .collect()
+        .map(move |j0| (j0, (j0 + per).min(ny - 1)))
 }
 
 /// `r ← b − A·x` over each row's span (zero at the span's cells that are not fluid).
