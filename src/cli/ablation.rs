@@ -8,22 +8,31 @@
 //! periods and the period against linear theory; a long run of the scene's own sloshing gives
 //! the lowest volume ratio, because a variant that keeps the wave by letting the water compress
 //! is no answer.
+//!
+//! At res 50 one run's amplitude kept is chaotic: a 1% change of the solver's tolerance moves
+//! it by up to 0.17 (0.17 to 0.36 for the defaults), as much as most variants differ. So each
+//! row's amplitude and period are the means of [`KICK_RUNS`] runs whose particles start
+//! jittered by a quarter radius (as the dam-break front's ensemble), seeds 1 to 16: their
+//! standard error is about 0.02.
 
-use super::accuracy::{history, slosh_kick};
+use super::accuracy::{history, slosh_kick_from};
 use super::charts::Chart;
 use crate::fluid::{FluidSettings, SloshSettings};
 use crate::sim::SceneKind;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+/// Jittered runs of the slosh measure per variant.
+pub const KICK_RUNS: u64 = 16;
+
 /// One variant, measured.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AblationRow {
     /// What was changed from the defaults.
     pub label: &'static str,
-    /// Slosh amplitude kept after about five periods, fraction.
+    /// Slosh amplitude kept after about five periods, fraction (mean of [`KICK_RUNS`] runs).
     pub kept: f32,
-    /// Period error against linear theory, fraction.
+    /// Period error against linear theory, fraction (mean of [`KICK_RUNS`] runs).
     pub period_error: f32,
     /// Lowest volume ratio over the long sloshing run.
     pub volume_min: f32,
@@ -108,7 +117,13 @@ pub fn measure(
     let mut rows = Vec::new();
     for (label, settings) in variants {
         progress(&format!("ablation: {label}"));
-        let (kept, period_error) = slosh_kick(resolution, settings)?;
+        let mut kept = 0.0;
+        let mut period_error = 0.0;
+        for seed in 1..=KICK_RUNS {
+            let (k, e) = slosh_kick_from(resolution, settings, Some(seed))?;
+            kept += k / KICK_RUNS as f32;
+            period_error += e / KICK_RUNS as f32;
+        }
         let sloshing = SloshSettings {
             enabled: true,
             ..SloshSettings::default()
@@ -156,7 +171,7 @@ impl Chart for AblationChart<'_> {
         let n = self.0.len();
         let panels: [Panel; 2] = [
             (
-                "slosh amplitude kept after 5 periods, % (res 50)",
+                "slosh amplitude kept after 5 periods, % (res 50, mean of 16 runs)",
                 |r| 100.0 * r.kept,
                 100.0,
             ),
@@ -236,8 +251,8 @@ mod tests {
         )
         .unwrap();
         let (defaults, off) = (&rows[0], &rows[1]);
-        // Without separation the wave keeps clearly more of its amplitude (24% against 48%
-        // when measured)...
+        // Without separation the wave keeps clearly more of its amplitude (29% against 41%,
+        // sixteen runs each, when measured)...
         assert!(
             off.kept > defaults.kept + 0.1,
             "kept {} with separation, {} without",

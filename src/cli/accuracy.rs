@@ -227,13 +227,29 @@ pub(super) fn dam_front_ensemble(
 /// then left to slosh for 8 s; returns the amplitude kept ([`slosh_figures`]) and the period's
 /// error against linear theory, as fractions.
 pub(super) fn slosh_kick(resolution: u32, settings: &FluidSettings) -> Result<(f32, f32), String> {
+    slosh_kick_from(resolution, settings, None)
+}
+
+/// [`slosh_kick`] of the run whose particles start jittered by `seed` (see [`history_from`]).
+pub(super) fn slosh_kick_from(
+    resolution: u32,
+    settings: &FluidSettings,
+    seed: Option<u64>,
+) -> Result<(f32, f32), String> {
     let tilt = SloshSettings {
         enabled: true,
         switch: true,
         period: 1000.0,
         tilt_degrees: 3.0,
     };
-    let slosh = history(SceneKind::Slosh, resolution, settings, Some(tilt), 480)?;
+    let slosh = history_from(
+        SceneKind::Slosh,
+        resolution,
+        settings,
+        Some(tilt),
+        480,
+        seed,
+    )?;
     let t: Vec<f64> = slosh.iter().map(|d| d.t).collect();
     let d: Vec<f32> = slosh
         .iter()

@@ -56,8 +56,8 @@ pub struct FigureSpec {
 /// Every published accuracy figure.
 pub const FIGURES: [FigureSpec; 8] = [
     FigureSpec {
-        key: "still_rms_speed_10s_res50",
-        label: "still water (still, res 50): RMS speed after 10 s, m/s",
+        key: "still_rms_speed_5_10s_res50",
+        label: "still water (still, res 50): RMS speed, mean over 5-10 s, m/s",
         bound: Bound::AtMostOneAndAHalf,
     },
     FigureSpec {
@@ -132,9 +132,14 @@ pub fn measure(prefix: &str) -> Vec<(&'static str, f64)> {
     let wanted = |k: &str| k.starts_with(prefix) || prefix.starts_with(k);
     let mut out = Vec::new();
     if wanted("still") {
+        // A mean over the second half of 10 s, not the last step's value: the water at rest
+        // shimmers, and from one step to the next its RMS speed swings between about 2e-5 and
+        // 2e-3 m/s, so a single step's value says more about the step than about the water.
         let h = history(FluidSettings::default(), SceneKind::Still, 50, 600);
-        let last = h.last().map_or(f32::NAN, |d| d.rms_speed);
-        out.push(("still_rms_speed_10s_res50", last as f64));
+        out.push((
+            "still_rms_speed_5_10s_res50",
+            mean(&h[300..], |d| d.rms_speed),
+        ));
     }
     if wanted("slosh") {
         // The scene's own resolution and options (its file chooses APIC and ghost fluid).
@@ -220,12 +225,12 @@ mod tests {
     #[test]
     fn csv_round_trips() {
         let values = [
-            ("still_rms_speed_10s_res50", 4.8e-4),
+            ("still_rms_speed_5_10s_res50", 4.8e-4),
             ("dam_front_0.5s_res64", 2.59),
         ];
         let parsed = parse(&csv(&values)).unwrap();
         assert_eq!(parsed.len(), 2);
-        assert_eq!(parsed[0].0, "still_rms_speed_10s_res50");
+        assert_eq!(parsed[0].0, "still_rms_speed_5_10s_res50");
         assert!((parsed[1].1 - 2.59).abs() < 1e-9);
     }
 }

@@ -566,11 +566,22 @@ mod tests {
                 "pressures differ on {name}"
             );
         }
-        // Solved: the residual of every fluid cell is within the tolerance of max |b|.
+        // Solved: the residual of every fluid cell is within the tolerance of max |b|. It is
+        // formed in f64: in f32, `b − A·p` carries a rounding error of a few units in the last
+        // place of `diag·p` (pressures up to about 280 here), near the tolerance itself. The
+        // solve stops on its updated residual, which drifts from `b − A·p` by rounding, so 10%
+        // is allowed for that.
+        let p: Vec<f64> = serial.0.iter().map(|&v| v as f64).collect();
+        let nx = system.nx;
         let worst = cells
             .iter()
-            .map(|&c| (system.rhs[c as usize] - system.apply(&serial.0, c as usize)).abs())
-            .fold(0.0, f32::max);
-        assert!(worst <= 1e-3 * 0.5 * 1.0001, "worst residual {worst}");
+            .map(|&c| {
+                let c = c as usize;
+                let ap =
+                    system.diag[c] as f64 * p[c] - (p[c - 1] + p[c + 1] + p[c - nx] + p[c + nx]);
+                (system.rhs[c] as f64 - ap).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-3 * 0.5 * 1.1, "worst residual {worst}");
     }
 }

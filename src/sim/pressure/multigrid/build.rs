@@ -1,5 +1,5 @@
 //! Building the level hierarchy: the finest level from the system, each coarser one from its
-//! children's votes, with its stencil, its fluid cells in row spans and its interpolation links.
+//! children's votes, with its stencil, its fluid cells in row spans and the interpolation stencils that bend at solids.
 //!
 //! It runs every projection (the fluid moves), so it is written to be cheap: the per-cell
 //! passes are selects that vectorise, compiled twice and picked at run time like the smoother
@@ -309,7 +309,7 @@ impl Multigrid {
                 }
             }
             coarse.build_stencil();
-            transfers::links(&mut done[used - 1], coarse);
+            transfers::bends(&mut done[used - 1], coarse);
             used += 1;
         }
         self.used = used;

@@ -20,8 +20,9 @@
 //!   is a symmetric linear operator, which CG requires.
 //! - **Parallel and deterministic.** Within one colour no cell reads another of its colour, so a
 //!   sweep can be cut into bands of rows on any executor with bit-identical results; restriction
-//!   forms each coarse cell's sum in fine-cell order within bands of coarse rows, and
-//!   prolongation writes each fine cell from its four coarse cells. Only levels big enough to pay
+//!   forms each coarse row alone from the four fine rows that reach it, and prolongation each
+//!   fine row from its two coarse rows ([`transfers`]: dense rows, with the few stencils that
+//!   bend at solids added after). Only levels big enough to pay
 //!   for the hand-off run on the executor (on the solve's team, the finest at res 200).
 //! - **Built every projection** ([`build`]): the finest level is the system itself; coarser ones
 //!   come from the children's votes.
@@ -73,9 +74,11 @@ struct Level {
     near_solid: Vec<bool>,
     /// Scratch for `near_solid`: the dilation along the rows.
     along_solid: Vec<bool>,
-    /// For each of `cells`, the four cells of the next coarser level it interpolates from
-    /// ([`transfers::links`]), found once per build instead of once per transfer.
-    links: Vec<[u32; 4]>,
+    /// The weights of `cells` whose interpolation stencils on the next coarser level bend at
+    /// its solid cells ([`transfers::bends`]), found once per build, in cell order.
+    bends: Vec<transfers::Bend>,
+    /// Rows of partial sums for the restriction into this level, one per band of rows.
+    sums: Vec<f32>,
 }
 
 /// The level hierarchy, rebuilt every projection and reused between them.

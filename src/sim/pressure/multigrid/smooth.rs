@@ -61,7 +61,12 @@ pub(super) fn parallel(level: &Level, exec: &impl Executor, kernels: Kernels) ->
 /// Runs `row(j, shared)` for every row with a span, in bands of rows on `exec` when the level
 /// is big; `shared` says whether another band's job may read row `j` meanwhile (the first and
 /// last row of a band, when the bands run in parallel).
-fn for_rows(ny: usize, parallel: bool, exec: &impl Executor, row: impl Fn(usize, bool) + Sync) {
+pub(super) fn for_rows(
+    ny: usize,
+    parallel: bool,
+    exec: &impl Executor,
+    row: impl Fn(usize, bool) + Sync,
+) {
     if !parallel {
         (1..ny - 1).for_each(|j| row(j, false));
         return;

@@ -1,8 +1,20 @@
 //! Between levels: bilinear prolongation and its transpose, restriction (McAdams et al. 2010).
+//!
+//! Away from solids both are a tensor product of the 1-D weights `(1/4, 3/4, 3/4, 1/4)`, so
+//! they run densely, row by row, over contiguous memory: restriction sums four fine rows into
+//! one row of partial sums and then combines four partial sums per coarse cell; prolongation
+//! forms each fine cell from its two coarse rows. Where a stencil would reach a solid coarse
+//! cell it bends (see [`stencil`]); those few fine cells are listed once per build as [`Bend`]s,
+//! and each transfer adds their difference from the straight stencil after the dense pass.
+//!
+//! Before, each transfer went through every fine fluid cell's four stored links: restriction as
+//! scattered additions whose chains of stores and loads to the same coarse cells made it the
+//! third of the finest level's time (0.11 ms a V-cycle at res 200, one core, against 0.22 for
+//! all its smoothing and the residual).
 
-use super::smooth::{Kernels, parallel};
+use super::smooth::{Kernels, for_rows, parallel};
 use super::{FLUID, Level, PIECES, SOLID, parent};
-use crate::sim::parallel::{Executor, Job, SharedMut, chunk_bounds};
+use crate::sim::parallel::{Executor, Job, SharedMut};
 
 /// The bilinear weights of fine index `i` on its parent and on the coarse neighbour on its side.
 #[inline]
@@ -33,136 +45,363 @@ fn stencil(i: usize, j: usize, coarse: &Level) -> [usize; 4] {
     [pi + pj * cnx, sx + pj * cnx, pi + sy * cnx, dx + dy * cnx]
 }
 
+/// [`stencil`] before any bending: parent, side along the row, side across, diagonal.
+#[inline(always)]
+fn straight(i: usize, j: usize, cnx: usize) -> [usize; 4] {
+    let ((pi, si), (pj, sj)) = (side(i), side(j));
+    [pi + pj * cnx, si + pj * cnx, pi + sj * cnx, si + sj * cnx]
+}
+
 const WEIGHTS: [f32; 4] = [0.5625, 0.1875, 0.1875, 0.0625];
 
-/// Finds, for each of `fine`'s fluid cells in order, the four coarse cells it interpolates from
-/// ([`stencil`]).
+/// The 1-D weights of the parent and the side cell.
+const NEAR: f32 = 0.75;
+const FAR: f32 = 0.25;
+
+/// One weight of a fine cell's stencil that [`stencil`] moves off a solid coarse cell (or off
+/// the diagonal, when a side is solid): the straight stencil gives `w` to coarse cell `from`,
+/// the bent one to `to`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Bend {
+    /// The fine cell.
+    cell: u32,
+    from: u32,
+    to: u32,
+    w: f32,
+}
+
+/// Lists, in fine-cell order, the weights of `fine`'s fluid cells whose stencils bend away from
+/// `coarse`'s solid cells.
 ///
-/// Away from solids the stencil follows from the cell's coordinates alone; only a cell whose
-/// parent is next to a solid coarse cell (`near_solid`) looks at the coarse cell kinds.
-pub(super) fn links(fine: &mut Level, coarse: &Level) {
+/// Only a cell whose parent is next to a solid coarse cell (`near_solid`) can bend, so the
+/// others are passed over by a lookup.
+pub(super) fn bends(fine: &mut Level, coarse: &Level) {
     let (nx, cnx) = (fine.nx, coarse.nx);
     assert_eq!(coarse.near_solid.len(), coarse.nx * coarse.ny);
+    fine.bends.clear();
+    // The current row, so that a cell's coordinates need no division.
     let (mut j, mut row_start, mut row_end) = (0, 0, nx);
-    let (mut pj, mut sj) = side(0);
-    fine.links.clear();
-    fine.links.reserve(fine.cells.len());
     for &c in &fine.cells {
-        let c = c as usize;
-        if c >= row_end {
-            j = c / nx;
+        if c as usize >= row_end {
+            j = c as usize / nx;
             row_start = j * nx;
             row_end = row_start + nx;
-            (pj, sj) = side(j);
         }
-        let i = c - row_start;
-        let (pi, si) = side(i);
-        let at = if coarse.near_solid[pi + pj * cnx] {
-            stencil(i, j, coarse)
-        } else {
-            [pi + pj * cnx, si + pj * cnx, pi + sj * cnx, si + sj * cnx]
-        };
-        fine.links.push(at.map(|k| k as u32));
-    }
-}
-
-/// `b_coarse ← Pᵀ·r_fine` over the coarse fluid cells.
-///
-/// Each coarse cell sums its fine cells' shares in fine-cell order. On several threads the
-/// coarse rows are cut into bands; a band's job goes through the fine rows that reach it (fine
-/// row `j` reaches coarse rows `j/2 ..= j/2 + 2`, see [`side`]), in the same order, and adds only
-/// into its own rows, so every sum is formed as on one thread.
-pub(super) fn restrict(fine: &Level, coarse: &mut Level, exec: &impl Executor) {
-    let kind = &coarse.kind[..];
-    if !parallel(fine, exec, Kernels::best(exec)) {
-        restrict_rows::<false>(fine, &mut coarse.b, kind, 0, (0, fine.cells.len()));
-        return;
-    }
-    let (fnx, fny, cnx) = (fine.nx, fine.ny, coarse.nx);
-    let per = coarse.ny.div_ceil(PIECES);
-    let jobs: Vec<Job> = coarse
-        .b
-        .chunks_mut(per * cnx)
-        .enumerate()
-        .map(|(band, out)| {
-            Box::new(move || {
-                let (r0, r1) = (band * per, band * per + out.len() / cnx);
-                let (j0, j1) = ((2 * r0).saturating_sub(4), (2 * r1).min(fny));
-                let a = fine.cells.partition_point(|&c| (c as usize) < j0 * fnx);
-                let b = fine.cells.partition_point(|&c| (c as usize) < j1 * fnx);
-                restrict_rows::<true>(fine, out, kind, r0 * cnx, (a, b));
-            }) as Job
-        })
-        .collect();
-    exec.run(jobs);
-}
-
-/// [`restrict`] into `out`, the coarse cells from `lo` on, from the fine fluid cells
-/// `cells.0..cells.1` (in order), adding only the shares that land in `out` (`BAND`; without it
-/// every share must, as when `out` is the whole level); then zero outside the coarse fluid.
-///
-/// The test per share is compiled out of the whole-level pass, where it made the restriction
-/// half as slow again on one core.
-fn restrict_rows<const BAND: bool>(
-    fine: &Level,
-    out: &mut [f32],
-    kind: &[u8],
-    lo: usize,
-    cells: (usize, usize),
-) {
-    let hi = lo + out.len();
-    out.fill(0.0);
-    let (a, b) = cells;
-    for (&c, at) in fine.cells[a..b].iter().zip(&fine.links[a..b]) {
-        let v = fine.r[c as usize];
-        for (&k, w) in at.iter().zip(WEIGHTS) {
-            let k = k as usize;
-            if !BAND || (lo..hi).contains(&k) {
-                out[k - lo] += w * v;
+        let i = c as usize - row_start;
+        if !coarse.near_solid[parent(i) + parent(j) * cnx] {
+            continue;
+        }
+        let (from, to) = (straight(i, j, cnx), stencil(i, j, coarse));
+        for n in 1..4 {
+            if from[n] != to[n] {
+                fine.bends.push(Bend {
+                    cell: c,
+                    from: from[n] as u32,
+                    to: to[n] as u32,
+                    w: WEIGHTS[n],
+                });
             }
         }
     }
-    for (b, &k) in out.iter_mut().zip(&kind[lo..hi]) {
-        if k != FLUID {
-            *b = 0.0;
+}
+
+/// `b_coarse ← Pᵀ·r_fine` over the coarse fluid cells (zero elsewhere).
+///
+/// Each coarse row is formed alone from the four fine rows that reach it (fine row `j` reaches
+/// coarse rows `j/2 ..= j/2 + 2`, see [`side`]), so on several threads the coarse rows are cut
+/// into bands with the same sums as on one. The bends, a few hundred cells beside solids, are
+/// added on the calling thread after the bands.
+pub(super) fn restrict(fine: &Level, coarse: &mut Level, exec: &impl Executor) {
+    let (cnx, cny) = (coarse.nx, coarse.ny);
+    let par = parallel(fine, exec, Kernels::best(exec));
+    let per = if par { cny.div_ceil(PIECES) } else { cny };
+    // One row of partial sums per band: fine column `i` at `i + 2`, with two cells of zeros on
+    // either side for the windows at the ends.
+    let width = fine.nx + 5;
+    let bands = cny.div_ceil(per);
+    coarse.sums.resize(bands * width, 0.0);
+    let kind = &coarse.kind[..];
+    {
+        let rows = coarse
+            .b
+            .chunks_mut(per * cnx)
+            .zip(coarse.sums.chunks_mut(width));
+        let jobs: Vec<Job> = rows
+            .enumerate()
+            .map(|(band, (out, sums))| {
+                Box::new(move || restrict_rows(fine, kind, cnx, band * per, out, sums)) as Job
+            })
+            .collect();
+        if par {
+            exec.run(jobs);
+        } else {
+            jobs.into_iter().for_each(|job| job());
+        }
+    }
+    let (b, r) = (&mut coarse.b, &fine.r);
+    for bend in &fine.bends {
+        let v = bend.w * r[bend.cell as usize];
+        let (from, to) = (bend.from as usize, bend.to as usize);
+        if kind[from] == FLUID {
+            b[from] -= v;
+        }
+        if kind[to] == FLUID {
+            b[to] += v;
         }
     }
 }
 
-/// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid), in
-/// chunks of fine cells on several threads.
-pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
-    let xc = &coarse.x[..];
-    let add = |cells: &[u32], links: &[[u32; 4]], x: SharedMut, n: usize| {
-        for (&c, at) in cells.iter().zip(links) {
-            let at = at.map(|k| k as usize);
-            let v = WEIGHTS[0] * xc[at[0]]
-                + WEIGHTS[1] * xc[at[1]]
-                + WEIGHTS[2] * xc[at[2]]
-                + WEIGHTS[3] * xc[at[3]];
-            let c = c as usize;
-            assert!(c < n);
-            // SAFETY: `c` is inside `x` (asserted), and the fluid cells are distinct, so no
-            // other job writes or reads this cell of `x` during the call.
-            unsafe { *x.ptr().add(c) += v };
+/// Coarse rows `r0..` of the straight restriction into `out` (whole rows of `cnx` cells), with
+/// `sums` as the row of partial sums.
+fn restrict_rows(
+    fine: &Level,
+    kind: &[u8],
+    cnx: usize,
+    r0: usize,
+    out: &mut [f32],
+    sums: &mut [f32],
+) {
+    let (fnx, fny) = (fine.nx, fine.ny);
+    for (k, row) in out.chunks_mut(cnx).enumerate() {
+        row.fill(0.0);
+        let cj = r0 + k;
+        // Coarse row `cj` collects fine rows `2cj − 3 ..= 2cj`, inside the fine ring.
+        let rows = [(3, FAR), (2, NEAR), (1, NEAR), (0, FAR)].map(|(back, w)| {
+            (
+                (2 * cj)
+                    .checked_sub(back)
+                    .filter(|&j| j >= 1 && j + 1 < fny),
+                w,
+            )
+        });
+        let (mut lo, mut hi) = (usize::MAX, 0);
+        for (j, _) in rows {
+            if let Some([a, b]) = j.map(|j| fine.spans[j].map(|v| v as usize))
+                && a < b
+            {
+                (lo, hi) = (lo.min(a), hi.max(b));
+            }
         }
-    };
-    let n = fine.x.len();
-    // Each job writes its own fluid cells only (they are distinct) and reads coarse `x`.
-    let x = SharedMut::new(&mut fine.x);
-    let (cells, links) = (&fine.cells[..], &fine.links[..]);
-    if !parallel(fine, exec, Kernels::best(exec)) {
-        add(cells, links, x, n);
-        return;
+        if lo >= hi {
+            continue;
+        }
+        // Partial sums over columns `lo − 4 .. hi + 3` (the windows below read no further), the
+        // four rows added in order.
+        sums[lo.saturating_sub(2)..hi + 5].fill(0.0);
+        for (j, w) in rows {
+            let Some(j) = j else { continue };
+            let [a, b] = fine.spans[j].map(|v| v as usize);
+            if a >= b {
+                continue;
+            }
+            let r = &fine.r[j * fnx + a..j * fnx + b];
+            for (s, &v) in sums[a + 2..b + 2].iter_mut().zip(r) {
+                *s += w * v;
+            }
+        }
+        // Coarse cell `ci` collects fine columns `2ci − 3 ..= 2ci`; those that reach `lo..hi`.
+        let first = lo.div_ceil(2).max(1);
+        let last = ((hi + 2) / 2).min(cnx - 2);
+        let kinds = &kind[cj * cnx..(cj + 1) * cnx];
+        for ci in first..=last {
+            if kinds[ci] == FLUID {
+                let s = &sums[2 * ci - 1..2 * ci + 3];
+                row[ci] = FAR * s[0] + NEAR * s[1] + NEAR * s[2] + FAR * s[3];
+            }
+        }
     }
-    let bounds = chunk_bounds(cells.len());
-    let add = &add;
-    let jobs: Vec<Job> = bounds
-        .windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            Box::new(move || add(&cells[a..b], &links[a..b], x, n)) as Job
-        })
-        .collect();
-    exec.run(jobs);
+}
+
+/// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid), row
+/// by row, in bands of rows on several threads; each row adds its own bends.
+pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
+    let (xc, cnx) = (&coarse.x[..], coarse.nx);
+    let (fnx, fny) = (fine.nx, fine.ny);
+    let n = fine.x.len();
+    assert!(fine.inv_diag.len() == n && fine.spans.len() == fny);
+    let (inv, spans, bends) = (&fine.inv_diag[..], &fine.spans[..], &fine.bends[..]);
+    // Each row's job writes that row's fluid cells of `x` only, and reads coarse `x`.
+    let x = SharedMut::new(&mut fine.x);
+    let par = parallel(fine, exec, Kernels::best(exec));
+    for_rows(fny, par, exec, |j, _| {
+        let [lo, hi] = spans[j].map(|v| v as usize);
+        if lo >= hi {
+            return;
+        }
+        let (pj, sj) = side(j);
+        let (near, far) = (&xc[pj * cnx..][..cnx], &xc[sj * cnx..][..cnx]);
+        let (at, end) = (j * fnx + lo, j * fnx + hi);
+        // Fine columns `2m` and `2m + 1` share the parent `m + 1`; their sides are `m` and
+        // `m + 2` (see `side`). Blending the two coarse rows first (`col`), each fine cell is
+        // then one blend of two columns. The pairs may reach one cell past the span at either
+        // end, which is not fluid and gets nothing.
+        let (m0, m1) = (lo / 2, (hi - 1) / 2);
+        assert!(m1 + 2 < cnx && j * fnx + 2 * m1 + 1 < n);
+        let col = |k: usize| NEAR * near[k] + FAR * far[k];
+        let (mut c0, mut c1) = (col(m0), col(m0 + 1));
+        let ptr = x.ptr();
+        for m in m0..=m1 {
+            let c2 = col(m + 2);
+            let c = j * fnx + 2 * m;
+            for (c, v) in [(c, NEAR * c1 + FAR * c0), (c + 1, NEAR * c1 + FAR * c2)] {
+                let v = if inv[c] != 0.0 { v } else { 0.0 };
+                // SAFETY: `c` is in this row of `x` (asserted), which only this job touches.
+                unsafe { *ptr.add(c) += v };
+            }
+            (c0, c1) = (c1, c2);
+        }
+        let first = bends.partition_point(|b| (b.cell as usize) < at);
+        for b in bends[first..]
+            .iter()
+            .take_while(|b| (b.cell as usize) < end)
+        {
+            let v = b.w * (xc[b.to as usize] - xc[b.from as usize]);
+            // SAFETY: as above: the bend's cell is a fluid cell of this row.
+            unsafe { *ptr.add(b.cell as usize) += v };
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::Multigrid;
+    use super::super::tests_support::pool;
+    use super::*;
+    use crate::sim::CellType;
+    use crate::sim::parallel::Serial;
+    use crate::sim::team::Team;
+
+    /// A pool with a solid disk in the water and air pockets, so that stencils bend.
+    fn hierarchy() -> Multigrid {
+        let (nx, ny) = (203, 121);
+        let (mut system, mut types) = pool(nx, ny, 95);
+        for j in 1..ny - 1 {
+            for i in 1..nx - 1 {
+                let (dx, dy) = (i as f32 - 90.0, j as f32 - 45.0);
+                if dx * dx + dy * dy < 13.0 * 13.0 {
+                    types[i + j * nx] = CellType::Solid;
+                }
+            }
+        }
+        for k in 0..30 {
+            types[(9 + k * 4) + (12 + k % 50) * nx] = CellType::Air;
+        }
+        super::super::tests_support::restencil(&mut system, &types);
+        let fluid: Vec<u32> = (0..(nx * ny) as u32)
+            .filter(|&c| system.diag[c as usize] > 0.0)
+            .collect();
+        let mut mg = Multigrid::default();
+        mg.build(&system, &types, &fluid, ny);
+        assert!(mg.depth() >= 3);
+        // The finest level is large enough that a team cuts its transfers into bands.
+        assert!(parallel(
+            &mg.levels[0],
+            &Team::new(3),
+            Kernels::best(&Team::new(3))
+        ));
+        mg
+    }
+
+    /// Pseudo-random values on a level's fluid cells, zero elsewhere.
+    fn on_fluid(level: &Level, seed: usize) -> Vec<f32> {
+        let mut v = vec![0.0; level.nx * level.ny];
+        for &c in &level.cells {
+            v[c as usize] = ((c as usize * seed) % 23) as f32 / 23.0 - 0.4;
+        }
+        v
+    }
+
+    /// The transfers as they were: through each fine fluid cell's four bent stencil cells.
+    fn by_stencils(fine: &Level, coarse: &Level, r: &[f32], xc: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let mut b = vec![0.0f32; coarse.nx * coarse.ny];
+        let mut x = vec![0.0f32; fine.nx * fine.ny];
+        for &c in &fine.cells {
+            let c = c as usize;
+            let at = stencil(c % fine.nx, c / fine.nx, coarse);
+            for (k, w) in at.into_iter().zip(WEIGHTS) {
+                b[k] += w * r[c];
+                x[c] += w * xc[k];
+            }
+        }
+        for (b, &k) in b.iter_mut().zip(&coarse.kind) {
+            if k != FLUID {
+                *b = 0.0;
+            }
+        }
+        (b, x)
+    }
+
+    #[test]
+    fn dense_transfers_with_bends_match_the_bent_stencils_on_every_level() {
+        let mut mg = hierarchy();
+        for l in 0..mg.depth() - 1 {
+            let (done, rest) = mg.levels.split_at_mut(l + 1);
+            let (fine, coarse) = (&mut done[l], &mut rest[0]);
+            // The disk and the pockets bend stencils on the levels that resolve them.
+            assert!(
+                l > 1 || !fine.bends.is_empty(),
+                "level {l} has no bent stencil"
+            );
+            fine.r = on_fluid(fine, 7);
+            coarse.x = on_fluid(coarse, 11);
+            let (want_b, want_x) = by_stencils(fine, coarse, &fine.r, &coarse.x);
+            let team = Team::new(3);
+            for threads in [false, true] {
+                fine.x.fill(0.0);
+                coarse.b.fill(f32::NAN);
+                if threads {
+                    restrict(fine, coarse, &team);
+                    prolong(coarse, fine, &team);
+                } else {
+                    restrict(fine, coarse, &Serial);
+                    prolong(coarse, fine, &Serial);
+                }
+                for (what, got, want) in [("b", &coarse.b, &want_b), ("x", &fine.x, &want_x)] {
+                    for (k, (g, w)) in got.iter().zip(want.iter()).enumerate() {
+                        assert!(
+                            (g - w).abs() <= 1e-6 * (1.0 + w.abs()),
+                            "level {l} {what}[{k}]: {g} against {w}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn restriction_is_the_transpose_of_prolongation() {
+        let mut mg = hierarchy();
+        let (done, rest) = mg.levels.split_at_mut(1);
+        let (fine, coarse) = (&mut done[0], &mut rest[0]);
+        fine.r = on_fluid(fine, 5);
+        coarse.x = on_fluid(coarse, 3);
+        restrict(fine, coarse, &Serial);
+        fine.x.fill(0.0);
+        prolong(coarse, fine, &Serial);
+        let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| (a * b) as f64).sum::<f64>();
+        let (px_r, x_rr) = (dot(&fine.x, &fine.r), dot(&coarse.x, &coarse.b));
+        assert!(
+            (px_r - x_rr).abs() < 1e-5 * px_r.abs().max(1.0),
+            "(P x)·r = {px_r}, x·(Pᵀ r) = {x_rr}"
+        );
+    }
+
+    #[test]
+    fn stale_residuals_outside_the_spans_do_not_reach_the_coarse_level() {
+        let mut mg = hierarchy();
+        let (done, rest) = mg.levels.split_at_mut(1);
+        let (fine, coarse) = (&mut done[0], &mut rest[0]);
+        fine.r = on_fluid(fine, 5);
+        restrict(fine, coarse, &Serial);
+        let clean = coarse.b.clone();
+        // A residual left over from an earlier build, outside every row's span.
+        for j in 0..fine.ny {
+            let [lo, hi] = fine.spans[j];
+            for i in (0..fine.nx).filter(|&i| (i as u32) < lo || (i as u32) >= hi) {
+                fine.r[i + j * fine.nx] = 1e3;
+            }
+        }
+        restrict(fine, coarse, &Serial);
+        assert_eq!(coarse.b, clean);
+    }
 }
