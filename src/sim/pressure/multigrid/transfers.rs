@@ -14,6 +14,7 @@
 
 use super::smooth::{Kernels, for_rows, parallel};
 use super::{FLUID, Level, PIECES, SOLID, parent};
+use crate::sim::cpu::avx2_twins;
 use crate::sim::parallel::{Executor, Job, SharedMut};
 
 /// The bilinear weights of fine index `i` on its parent and on the coarse neighbour on its side.
@@ -194,22 +195,54 @@ fn restrict_rows(
             if a >= b {
                 continue;
             }
-            let r = &fine.r[j * fnx + a..j * fnx + b];
-            for (s, &v) in sums[a + 2..b + 2].iter_mut().zip(r) {
-                *s += w * v;
-            }
+            add_scaled(
+                &mut sums[a + 2..b + 2],
+                &fine.r[j * fnx + a..j * fnx + b],
+                w,
+            );
         }
         // Coarse cell `ci` collects fine columns `2ci − 3 ..= 2ci`; those that reach `lo..hi`.
         let first = lo.div_ceil(2).max(1);
         let last = ((hi + 2) / 2).min(cnx - 2);
-        let kinds = &kind[cj * cnx..(cj + 1) * cnx];
-        for ci in first..=last {
-            if kinds[ci] == FLUID {
-                let s = &sums[2 * ci - 1..2 * ci + 3];
-                row[ci] = FAR * s[0] + NEAR * s[1] + NEAR * s[2] + FAR * s[3];
-            }
+        if first <= last {
+            combine(
+                &mut row[first..=last],
+                &kind[cj * cnx + first..=cj * cnx + last],
+                &sums[2 * first - 1..2 * last + 3],
+            );
         }
     }
+}
+
+/// `sums += w·r`, element by element.
+#[inline(always)]
+fn add_scaled_body(sums: &mut [f32], r: &[f32], w: f32) {
+    for (s, &v) in sums.iter_mut().zip(r) {
+        *s += w * v;
+    }
+}
+
+/// Coarse cells of one row from the row of partial sums: cell `k` of `out` (a fluid cell by
+/// `kind`, else left at zero) takes `sums[2k .. 2k + 4]` with the weights 1/4, 3/4, 3/4, 1/4.
+#[inline(always)]
+fn combine_body(out: &mut [f32], kind: &[u8], sums: &[f32]) {
+    let n = out.len();
+    let (kind, sums) = (&kind[..n], &sums[..2 * n + 2]);
+    for k in 0..n {
+        let v = FAR * sums[2 * k]
+            + NEAR * sums[2 * k + 1]
+            + NEAR * sums[2 * k + 2]
+            + FAR * sums[2 * k + 3];
+        out[k] = if kind[k] == FLUID { v } else { 0.0 };
+    }
+}
+
+avx2_twins! {
+    /// [`add_scaled_body`], compiled for AVX2 where the CPU has it.
+    fn add_scaled / add_scaled_avx2 = add_scaled_body(sums: &mut [f32], r: &[f32], w: f32);
+
+    /// [`combine_body`], compiled for AVX2 where the CPU has it.
+    fn combine / combine_avx2 = combine_body(out: &mut [f32], kind: &[u8], sums: &[f32]);
 }
 
 /// `x_fine += P·x_coarse` over the fine fluid cells (coarse `x` is zero outside its fluid), row
@@ -232,24 +265,21 @@ pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
         let (near, far) = (&xc[pj * cnx..][..cnx], &xc[sj * cnx..][..cnx]);
         let (at, end) = (j * fnx + lo, j * fnx + hi);
         // Fine columns `2m` and `2m + 1` share the parent `m + 1`; their sides are `m` and
-        // `m + 2` (see `side`). Blending the two coarse rows first (`col`), each fine cell is
-        // then one blend of two columns. The pairs may reach one cell past the span at either
-        // end, which is not fluid and gets nothing.
+        // `m + 2` (see `side`). The pairs may reach one cell past the span at either end, which
+        // is not fluid and gets nothing.
         let (m0, m1) = (lo / 2, (hi - 1) / 2);
-        assert!(m1 + 2 < cnx && j * fnx + 2 * m1 + 1 < n);
-        let col = |k: usize| NEAR * near[k] + FAR * far[k];
-        let (mut c0, mut c1) = (col(m0), col(m0 + 1));
+        let pairs = m1 + 1 - m0;
+        let first_cell = j * fnx + 2 * m0;
+        assert!(m1 + 2 < cnx && first_cell + 2 * pairs <= n);
+        // SAFETY: the cells are in this row of `x` (asserted), which only this job touches.
+        let row = unsafe { std::slice::from_raw_parts_mut(x.ptr().add(first_cell), 2 * pairs) };
+        prolong_row(
+            row,
+            &inv[first_cell..first_cell + 2 * pairs],
+            &near[m0..m1 + 3],
+            &far[m0..m1 + 3],
+        );
         let ptr = x.ptr();
-        for m in m0..=m1 {
-            let c2 = col(m + 2);
-            let c = j * fnx + 2 * m;
-            for (c, v) in [(c, NEAR * c1 + FAR * c0), (c + 1, NEAR * c1 + FAR * c2)] {
-                let v = if inv[c] != 0.0 { v } else { 0.0 };
-                // SAFETY: `c` is in this row of `x` (asserted), which only this job touches.
-                unsafe { *ptr.add(c) += v };
-            }
-            (c0, c1) = (c1, c2);
-        }
         let first = bends.partition_point(|b| (b.cell as usize) < at);
         for b in bends[first..]
             .iter()
@@ -260,6 +290,37 @@ pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
             unsafe { *ptr.add(b.cell as usize) += v };
         }
     });
+}
+
+/// One fine row of [`prolong`]: `x[2m + e] += P·x_coarse` for the pairs `m` of columns, where
+/// `near` and `far` are the parent and side coarse rows from the first pair's `m` on (two
+/// cells longer) and `inv` is zero outside the fluid.
+///
+/// Each pair blends the coarse rows into three columns (`m`, `m + 1`, `m + 2`) and each cell
+/// two of them, written with no dependence between pairs so that the loop vectorises.
+#[inline(always)]
+fn prolong_row_body(x: &mut [f32], inv: &[f32], near: &[f32], far: &[f32]) {
+    let pairs = x.len() / 2;
+    let (x, inv) = (&mut x[..2 * pairs], &inv[..2 * pairs]);
+    let (near, far) = (&near[..pairs + 2], &far[..pairs + 2]);
+    for m in 0..pairs {
+        let col = |k: usize| NEAR * near[k] + FAR * far[k];
+        let (a, b, c) = (col(m), col(m + 1), col(m + 2));
+        let (v0, v1) = (NEAR * b + FAR * a, NEAR * b + FAR * c);
+        x[2 * m] += if inv[2 * m] != 0.0 { v0 } else { 0.0 };
+        x[2 * m + 1] += if inv[2 * m + 1] != 0.0 { v1 } else { 0.0 };
+    }
+}
+
+avx2_twins! {
+    /// [`prolong_row_body`], compiled for AVX2 where the CPU has it (the same operations, no
+    /// fused multiply-add).
+    fn prolong_row / prolong_row_avx2 = prolong_row_body(
+        x: &mut [f32],
+        inv: &[f32],
+        near: &[f32],
+        far: &[f32]
+    );
 }
 
 #[cfg(test)]
