@@ -197,7 +197,15 @@ fn plan_substep(
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
     let remaining = plan.clock.remaining;
     let want = particle_slices(&mut particles, |pos, v, _| {
-        step::plan_substeps(&grid.0, pos, v, &solids, &active.0, remaining)
+        step::plan_substeps(
+            &grid.0,
+            pos,
+            v,
+            &solids,
+            &active.0,
+            remaining,
+            &TaskPoolExecutor,
+        )
     });
     plan.current = plan.clock.start(want, active.0.max_substeps);
 }

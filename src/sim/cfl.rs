@@ -46,11 +46,44 @@ pub fn obstacle_substeps(
     margin: f32,
     max_substeps: u32,
 ) -> u32 {
-    let mut worst = 0.0f32;
-    for o in obstacles.iter().filter(|o| o.radius > 0.0) {
-        let limit = OBSTACLE_TRAVEL * o.radius;
-        let mut relative = o.velocity.length();
-        let reach = o.radius + (fastest + relative) * dt;
+    let mut closing = own_speeds(obstacles);
+    closing_speeds(
+        obstacles,
+        positions,
+        velocities,
+        fastest,
+        dt,
+        margin,
+        &mut closing,
+    );
+    substeps_for_closing(obstacles, &closing, dt, max_substeps)
+}
+
+/// Each obstacle's own speed: where [`closing_speeds`] starts.
+pub fn own_speeds(obstacles: &[Obstacle]) -> Vec<f32> {
+    obstacles.iter().map(|o| o.velocity.length()).collect()
+}
+
+/// Raises `closing[k]` (obstacle `k`'s own speed to start with, see [`own_speeds`]) to the
+/// relative speed of every particle whose straight path this step comes within `margin` of the
+/// disk ([`obstacle_substeps`]).
+///
+/// Only maxima are taken, so the particles may be cut into parts and the parts' results
+/// combined by `max` in any order: the same bits as one pass.
+pub fn closing_speeds(
+    obstacles: &[Obstacle],
+    positions: &[Vec2],
+    velocities: &[Vec2],
+    fastest: f32,
+    dt: f32,
+    margin: f32,
+    closing: &mut [f32],
+) {
+    for (o, relative) in obstacles.iter().zip(closing.iter_mut()) {
+        if o.radius <= 0.0 {
+            continue;
+        }
+        let reach = o.radius + (fastest + o.velocity.length()) * dt;
         let reach2 = reach * reach;
         for (p, v) in positions.iter().zip(velocities) {
             let d = *p - o.position;
@@ -72,11 +105,25 @@ pub fn obstacle_substeps(
                 };
                 let near = o.radius + margin;
                 if (d + rel * t).length_squared() < near * near {
-                    relative = relative.max(rr.sqrt());
+                    *relative = relative.max(rr.sqrt());
                 }
             }
         }
-        worst = worst.max(relative * dt / limit);
+    }
+}
+
+/// Sub-steps for the closing speeds of [`closing_speeds`], between 1 and `max_substeps`.
+pub fn substeps_for_closing(
+    obstacles: &[Obstacle],
+    closing: &[f32],
+    dt: f32,
+    max_substeps: u32,
+) -> u32 {
+    let mut worst = 0.0f32;
+    for (o, &relative) in obstacles.iter().zip(closing) {
+        if o.radius > 0.0 {
+            worst = worst.max(relative * dt / (OBSTACLE_TRAVEL * o.radius));
+        }
     }
     if !worst.is_finite() {
         return max_substeps.max(1);

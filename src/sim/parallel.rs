@@ -168,6 +168,27 @@ pub fn map_chunks2<A: Send, B: Send, R: Send + Default>(
     out
 }
 
+/// Runs `f` on each range `bounds[k]..bounds[k + 1]` and returns the results in range order
+/// (so that merging them is deterministic).
+pub fn map_ranges<R: Send + Default>(
+    exec: &impl Executor,
+    bounds: &[usize],
+    f: impl Fn(std::ops::Range<usize>) -> R + Sync,
+) -> Vec<R> {
+    let mut out: Vec<R> = (1..bounds.len()).map(|_| R::default()).collect();
+    let f = &f;
+    let jobs: Vec<Job> = bounds
+        .windows(2)
+        .zip(out.iter_mut())
+        .map(|(w, slot)| {
+            let range = w[0]..w[1];
+            Box::new(move || *slot = f(range)) as Job
+        })
+        .collect();
+    exec.run(jobs);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -111,6 +111,7 @@ impl Simulation {
                 &self.obstacles,
                 &self.params,
                 clock.remaining,
+                &Serial,
             );
             let sub = clock.start(want, self.params.max_substeps);
             let (stats, found) = self.substep(&sub, &mut times);

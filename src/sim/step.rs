@@ -9,7 +9,7 @@
 //! [`Simulation`](super::Simulation) runs the same functions in the same order for headless use.
 //! Results never depend on the executor.
 
-use super::parallel::{Executor, for_chunks2, map_chunks2};
+use super::parallel::{Executor, chunk_bounds, for_chunks2, map_chunks2, map_ranges};
 use super::transfer::SplatBuffers;
 use super::{
     FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank, Walls,
@@ -91,12 +91,19 @@ pub fn plan_substeps(
     obstacles: &[Obstacle],
     params: &FluidParams,
     dt: f32,
+    exec: &impl Executor,
 ) -> u32 {
-    let fastest = velocities
-        .iter()
-        .map(|v| v.length_squared())
-        .fold(0.0f32, f32::max)
-        .sqrt();
+    // Both passes take maxima only, so cutting the particles into parts gives the same bits.
+    let n = velocities.len().min(positions.len());
+    let fastest = plan_map(exec, n, |r| {
+        velocities[r]
+            .iter()
+            .map(|v| v.length_squared())
+            .fold(0.0f32, f32::max)
+    })
+    .into_iter()
+    .fold(0.0f32, f32::max)
+    .sqrt();
     let solids = obstacles
         .iter()
         .map(|o| o.velocity.length())
@@ -105,9 +112,39 @@ pub fn plan_substeps(
     let (h, max) = (state.grid.cell_size, params.max_substeps);
     // Separation and collisions may push a particle about a diameter off its straight path.
     let margin = 2.0 * state.particle_radius;
-    cfl::substeps(speed, dt, h, params.max_cfl, max).max(cfl::obstacle_substeps(
-        obstacles, positions, velocities, fastest, dt, margin, max,
-    ))
+    let mut closing = cfl::own_speeds(obstacles);
+    if !obstacles.is_empty() {
+        let parts = plan_map(exec, n, |r| {
+            let mut c = cfl::own_speeds(obstacles);
+            let (p, v) = (&positions[r.clone()], &velocities[r]);
+            cfl::closing_speeds(obstacles, p, v, fastest, dt, margin, &mut c);
+            c
+        });
+        for part in parts {
+            for (c, v) in closing.iter_mut().zip(part) {
+                *c = c.max(v);
+            }
+        }
+    }
+    cfl::substeps(speed, dt, h, params.max_cfl, max)
+        .max(cfl::substeps_for_closing(obstacles, &closing, dt, max))
+}
+
+/// Particles from which [`plan_substeps`] cuts its passes into parts for the executor.
+pub const PARALLEL_PLAN_PARTICLES: usize = 16_384;
+
+/// `f` over the particles `0..n`: in [`CHUNKS`](super::parallel::CHUNKS) parts on `exec` from
+/// [`PARALLEL_PLAN_PARTICLES`], else in one.
+fn plan_map<R: Send + Default>(
+    exec: &impl Executor,
+    n: usize,
+    f: impl Fn(std::ops::Range<usize>) -> R + Sync,
+) -> Vec<R> {
+    if n >= PARALLEL_PLAN_PARTICLES {
+        map_ranges(exec, &chunk_bounds(n), f)
+    } else {
+        vec![f(0..n)]
+    }
 }
 
 /// Stage 1: advection with the last projected velocity, then gravity; obstacles and bodies move
@@ -514,6 +551,77 @@ pub fn to_particles(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn planning_on_many_threads_finds_the_same_sub_steps_as_on_one() {
+        use crate::sim::BodyKind;
+        use crate::sim::parallel::{ScopedThreads, Serial};
+        let state = FluidState::new((200, 100), 0.01, 0.003);
+        let params = FluidParams {
+            max_substeps: 100,
+            ..FluidParams::default()
+        };
+        // 40,000 particles, so that the passes are cut into parts; three fast ones in different
+        // parts, most of them near the disk and flying at it (which moves at 3 m/s itself).
+        let disk = Obstacle {
+            position: Vec2::new(1.0, 0.5),
+            velocity: Vec2::new(0.0, -3.0),
+            radius: 0.05,
+            kind: BodyKind::Draggable,
+        };
+        let n = 40_000;
+        let positions: Vec<Vec2> = (0..n)
+            .map(|k| Vec2::new((k % 200) as f32 * 0.01, (k / 200) as f32 * 0.005))
+            .collect();
+        for fast in [[20_080, 18_120, 10_100], [5, 24_085, 14_110]] {
+            let mut velocities = vec![Vec2::new(0.1, -0.2); n];
+            for (m, &k) in fast.iter().enumerate() {
+                // Towards the disk, at 4, 8 and 12 m/s.
+                let towards = (disk.position - positions[k]).normalize_or_zero();
+                velocities[k] = towards * 4.0 * (m + 1) as f32;
+            }
+            for dt in [1.0 / 60.0, 1.0 / 20.0] {
+                let one = plan_substeps(
+                    &state,
+                    &positions,
+                    &velocities,
+                    &[disk],
+                    &params,
+                    dt,
+                    &Serial,
+                );
+                let many = plan_substeps(
+                    &state,
+                    &positions,
+                    &velocities,
+                    &[disk],
+                    &params,
+                    dt,
+                    &ScopedThreads,
+                );
+                assert_eq!(one, many, "{fast:?} at dt {dt}");
+                // The same as the one-pass rules of `cfl`, and the disk is what decides.
+                let fastest = velocities.iter().map(|v| v.length()).fold(0.0, f32::max);
+                let closing = cfl::obstacle_substeps(
+                    &[disk],
+                    &positions,
+                    &velocities,
+                    fastest,
+                    dt,
+                    2.0 * state.particle_radius,
+                    params.max_substeps,
+                );
+                let speed = fastest.max(3.0) + params.gravity.length() * dt;
+                let h = state.grid.cell_size;
+                let cells = cfl::substeps(speed, dt, h, params.max_cfl, params.max_substeps);
+                assert_eq!(one, cells.max(closing));
+                assert!(
+                    closing > cells,
+                    "{closing} sub-steps for the disk, {cells} for speed"
+                );
+            }
+        }
+    }
 
     /// The passes of each of `n` equal sub-steps of a step of `dt`.
     fn spread(iterations: u32, dt: f32, n: u32) -> Vec<u32> {
