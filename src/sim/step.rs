@@ -104,18 +104,17 @@ pub fn plan_substeps(
     .into_iter()
     .fold(0.0f32, f32::max)
     .sqrt();
-    let solids = obstacles
-        .iter()
-        .map(|o| o.velocity.length())
-        .fold(0.0f32, f32::max);
+    // The obstacles' own speeds count for the CFL rule and start their closing speeds.
+    let own = cfl::own_speeds(obstacles);
+    let solids = own.iter().copied().fold(0.0f32, f32::max);
     let speed = fastest.max(solids) + params.gravity.length() * dt;
     let (h, max) = (state.grid.cell_size, params.max_substeps);
     // Separation and collisions may push a particle about a diameter off its straight path.
     let margin = 2.0 * state.particle_radius;
-    let mut closing = cfl::own_speeds(obstacles);
+    let mut closing = own.clone();
     if !obstacles.is_empty() {
         let parts = plan_map(exec, n, |r| {
-            let mut c = cfl::own_speeds(obstacles);
+            let mut c = own.clone();
             let (p, v) = (&positions[r.clone()], &velocities[r]);
             cfl::closing_speeds(obstacles, p, v, fastest, dt, margin, &mut c);
             c
