@@ -280,7 +280,7 @@ fn sort(
     }
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
-        step::sort(&mut grid.0, p, v, a, &active.0)
+        step::sort(&mut grid.0, p, v, a, &active.0, &TaskPoolExecutor)
     });
     plan.times.sort += elapsed_ms(t);
 }

@@ -265,7 +265,7 @@ mod tests {
             let mut v = vec![Vec2::ZERO; p.len()];
             let mut a = vec![Mat2::ZERO; p.len()];
             let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-            sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
+            sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut [], &Serial);
             if threads {
                 separate_particles(&mut hash, &mut p, 0.01, 4, &ScopedThreads);
             } else {
@@ -302,7 +302,7 @@ mod tests {
         let mut v = vec![Vec2::ZERO; 4];
         let mut a = vec![Mat2::ZERO; 4];
         let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut []);
+        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut [], &Serial);
         separate_particles(&mut hash, &mut p, 0.01, 1, &ScopedThreads);
         assert!((p[0].distance(p[1]) - 0.02).abs() < 1e-5, "{:?}", p);
         assert!((p[2].distance(p[3]) - 0.02).abs() < 1e-5, "{:?}", p);

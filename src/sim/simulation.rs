@@ -160,7 +160,7 @@ impl Simulation {
         times.integrate += elapsed_ms(t);
         let t = Instant::now();
         if step::sorts_in_substep(params, sub) {
-            step::sort(state, pos, vel, aff, params);
+            step::sort(state, pos, vel, aff, params, &Serial);
         }
         times.sort += elapsed_ms(t);
         let t = Instant::now();

@@ -204,6 +204,7 @@ pub fn sort(
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
     params: &FluidParams,
+    exec: &impl Executor,
 ) {
     let apic = params.transfer == super::Transfer::Apic;
     if apic && !state.affine_in_order {
@@ -217,6 +218,7 @@ pub fn sort(
         velocities,
         affine,
         &mut state.start_positions,
+        exec,
     );
 }
 
