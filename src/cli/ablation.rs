@@ -3,7 +3,7 @@
 //!
 //! Water in a 1 m tank barely damps, so whatever makes the first sloshing mode die in a few
 //! periods is numerical. Each row runs the `slosh` scene at res 50 with its sub-cell free
-//! surface and PIC/FLIP (the scene's default until the accuracy chart moved it to res 100 and
+//! surface and PIC/FLIP (the scene's default until the accuracy chart moved it to res 100, then 150, and
 //! APIC; res 50 is where the damping shows plainly), tilted 3° at once, and reports the amplitude kept after about five
 //! periods and the period against linear theory; a long run of the scene's own sloshing gives
 //! the lowest volume ratio, because a variant that keeps the wave by letting the water compress
@@ -15,7 +15,7 @@
 //! jittered by a quarter radius (as the dam-break front's ensemble), seeds 1 to 16: their
 //! standard error is about 0.02.
 
-use super::accuracy::{history, slosh_kick_from};
+use super::accuracy::{history, slosh_kick_ensemble};
 use super::charts::Chart;
 use crate::fluid::{FluidSettings, SloshSettings};
 use crate::sim::SceneKind;
@@ -117,13 +117,7 @@ pub fn measure(
     let mut rows = Vec::new();
     for (label, settings) in variants {
         progress(&format!("ablation: {label}"));
-        let mut kept = 0.0;
-        let mut period_error = 0.0;
-        for seed in 1..=KICK_RUNS {
-            let (k, e) = slosh_kick_from(resolution, settings, Some(seed))?;
-            kept += k / KICK_RUNS as f32;
-            period_error += e / KICK_RUNS as f32;
-        }
+        let kick = slosh_kick_ensemble(resolution, settings, KICK_RUNS)?;
         let sloshing = SloshSettings {
             enabled: true,
             ..SloshSettings::default()
@@ -139,8 +133,8 @@ pub fn measure(
         let volume_min = long.iter().map(|d| d.volume_ratio).fold(f32::MAX, f32::min);
         rows.push(AblationRow {
             label,
-            kept,
-            period_error,
+            kept: kick.kept,
+            period_error: kick.period_error,
             volume_min,
         });
     }

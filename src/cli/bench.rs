@@ -551,7 +551,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
     let accuracy_res: &[u32] = if args.quick {
         &[25, 50]
     } else {
-        &[25, 50, 100, 200]
+        &[25, 50, 100, 150, 200]
     };
     let rows = super::accuracy::measure(accuracy_res, |m| bar.set_message(m.to_string()))?;
     std::fs::write(

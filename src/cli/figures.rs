@@ -61,13 +61,13 @@ pub const FIGURES: [FigureSpec; 8] = [
         bound: Bound::AtMostOneAndAHalf,
     },
     FigureSpec {
-        key: "slosh_volume_min_60s_res100",
-        label: "slosh (res 100, APIC, 60 s): lowest volume ratio",
+        key: "slosh_volume_min_60s_res150",
+        label: "slosh (res 150, APIC, 60 s): lowest volume ratio",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
-        key: "slosh_volume_max_60s_res100",
-        label: "slosh (res 100, APIC, 60 s): highest volume ratio",
+        key: "slosh_volume_max_60s_res150",
+        label: "slosh (res 150, APIC, 60 s): highest volume ratio",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
@@ -143,12 +143,12 @@ pub fn measure(prefix: &str) -> Vec<(&'static str, f64)> {
     }
     if wanted("slosh") {
         // The scene's own resolution and options (its file chooses APIC and ghost fluid).
-        let h = history(FluidSettings::default(), SceneKind::Slosh, 100, 3600);
+        let h = history(FluidSettings::default(), SceneKind::Slosh, 150, 3600);
         let (lo, hi) = h.iter().fold((f32::MAX, f32::MIN), |(a, b), d| {
             (a.min(d.volume_ratio), b.max(d.volume_ratio))
         });
-        out.push(("slosh_volume_min_60s_res100", lo as f64));
-        out.push(("slosh_volume_max_60s_res100", hi as f64));
+        out.push(("slosh_volume_min_60s_res150", lo as f64));
+        out.push(("slosh_volume_max_60s_res150", hi as f64));
     }
     if wanted("dam") {
         let h = history(FluidSettings::default(), SceneKind::DamBreak, 64, 90);

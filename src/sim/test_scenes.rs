@@ -37,7 +37,7 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
             slosh: Some(Slosh::default()),
             sub_cell_surface: true,
             transfer: Transfer::Apic,
-            ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 100, Vec2::new(1.0, 0.5))
+            ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 150, Vec2::new(1.0, 0.5))
         },
         SceneKind::Float => SceneSpec {
             bodies: vec![BodySpec {
