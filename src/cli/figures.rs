@@ -72,17 +72,17 @@ pub const FIGURES: [FigureSpec; 8] = [
     },
     FigureSpec {
         key: "dam_front_0.5s_res64",
-        label: "dam break (res 64): front at t = 0.5 s, m",
+        label: "dam break (res 64, APIC): front at t = 0.5 s, m",
         bound: Bound::WithinFivePercent,
     },
     FigureSpec {
         key: "dam_front_1.0s_res64",
-        label: "dam break (res 64): front at t = 1.0 s, m",
+        label: "dam break (res 64, APIC): front at t = 1.0 s, m",
         bound: Bound::WithinFivePercent,
     },
     FigureSpec {
         key: "dam_front_1.5s_res64",
-        label: "dam break (res 64): front at t = 1.5 s, m",
+        label: "dam break (res 64, APIC): front at t = 1.5 s, m",
         bound: Bound::WithinFivePercent,
     },
     FigureSpec {

@@ -125,6 +125,8 @@ fn pic_loses_more_kinetic_energy_than_flip() {
     let mut energies = Vec::new();
     for flip_ratio in [0.0, 1.0] {
         let mut sim = scene(SceneKind::DamBreak, 40);
+        // The blend, whatever transfer the scene file chooses.
+        sim.params.transfer = Transfer::Flip;
         sim.params.flip_ratio = flip_ratio;
         let history = run_for(&mut sim, 0.6, 1.0 / 60.0);
         energies.push(history.iter().map(|d| d.kinetic_energy).sum::<f32>());
@@ -163,7 +165,8 @@ fn dam_break_front_follows_martin_and_moyce() {
     // Martin & Moyce (1952), square column: Z = x/a ≈ 2.56 at T = t·√(2g/a) ≈ 2.2, i.e. t = 0.5 s for a = 1 m.
     // Inviscid solvers lead the experiment by some 5–10% (gate removal, bed friction).
     let mut sim = scene(SceneKind::DamBreak, 48);
-    let history = run_for(&mut sim, 1.0, 1.0 / 60.0);
+    // 0.9 s: with the scene's APIC the front reaches the far wall just before 1 s.
+    let history = run_for(&mut sim, 0.9, 1.0 / 60.0);
     let front = history[29].front_x;
     assert!(
         (2.45..2.95).contains(&front),

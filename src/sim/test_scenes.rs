@@ -26,9 +26,10 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
             }],
             ..SceneSpec::open_tank("tank", Vec2::new(5.377, 3.0), 100, Vec2::ZERO)
         },
-        SceneKind::DamBreak => {
-            SceneSpec::open_tank("dam_break", Vec2::new(6.0, 2.0), 64, Vec2::new(1.0, 1.0))
-        }
+        SceneKind::DamBreak => SceneSpec {
+            transfer: Transfer::Apic,
+            ..SceneSpec::open_tank("dam_break", Vec2::new(6.0, 2.0), 64, Vec2::new(1.0, 1.0))
+        },
         SceneKind::Still => SceneSpec {
             sub_cell_surface: true,
             ..SceneSpec::open_tank("still", Vec2::new(2.0, 1.0), 50, Vec2::new(2.0, 0.5))
