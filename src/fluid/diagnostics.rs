@@ -1,6 +1,6 @@
 //! The step's measurements as a resource, with a short history for the panel's plots.
 
-use super::stages::{ParticleQuery, particle_slices};
+use super::stages::{ParticleQuery, TaskPoolExecutor, particle_slices};
 use super::{FluidGrid, FluidSystems, ObstacleBody, SimClock, StepControl, SubstepPlan};
 use crate::sim::{StepDiagnostics, diagnostics};
 use bevy::prelude::*;
@@ -45,7 +45,14 @@ fn diagnose(
     let state = &grid.0;
     let mut d = particle_slices(&mut particles, |p, v, _| {
         let rest_volume = p.len() as f32 * state.particle_area();
-        diagnostics::measure(&state.grid, p, v, state.particle_mass(), rest_volume)
+        diagnostics::measure(
+            &state.grid,
+            p,
+            v,
+            state.particle_mass(),
+            rest_volume,
+            &TaskPoolExecutor,
+        )
     });
     plan.times.diagnose = t.elapsed().as_secs_f32() * 1000.0;
     d.step = clock.steps;

@@ -6,6 +6,7 @@
 //! reaches only about a third of it). The dam-break front is measured in metres on the
 //! particles ([`super::front`]).
 
+use super::parallel::{Executor, Job};
 use super::{MacGrid, density, front};
 use glam::Vec2;
 use std::time::Instant;
@@ -254,6 +255,10 @@ pub fn surface_height(grid: &MacGrid, i: usize) -> f32 {
     (j as f32 + 0.5 + crossing(fa, fb)) * h - h
 }
 
+/// Particles from which [`measure`] runs its three passes side by side on the executor (on the
+/// 16-core device CPU the serial measure took 0.7 ms of a 19 ms step at res 200).
+pub const PARALLEL_MEASURE_PARTICLES: usize = 16_384;
+
 /// Everything but the timings, the solver figures and the fault counts, which the step fills
 /// in (the collision stage counts leaks before it repairs them; a count taken here, after the
 /// repair, would always read zero).
@@ -263,9 +268,44 @@ pub fn measure(
     velocities: &[Vec2],
     particle_mass: f32,
     rest_volume: f32,
+    exec: &impl Executor,
 ) -> StepDiagnostics {
-    let (kinetic_energy, rms_speed, max_speed) = particle_energy(velocities, particle_mass);
-    let volume = density::fluid_volume(grid);
+    // Three independent passes, each whole on one thread (so the same sums in the same order
+    // whatever the executor): the velocities, the front over the positions, and the grid.
+    let mut energy = (0.0, 0.0, 0.0);
+    let mut front_x = 0.0;
+    let mut grid_figures = (0.0, 0.0, 0.0);
+    let particle_area = if positions.is_empty() {
+        0.0
+    } else {
+        rest_volume / positions.len() as f32
+    };
+    let jobs: Vec<Job> = vec![
+        Box::new(|| energy = particle_energy(velocities, particle_mass)),
+        Box::new(|| {
+            front_x = front::front_position(
+                positions,
+                particle_area,
+                grid.cell_size,
+                grid.cell_size * (grid.nx - 1) as f32,
+                grid.cell_size,
+            )
+        }),
+        Box::new(|| {
+            grid_figures = (
+                density::fluid_volume(grid),
+                surface_height(grid, 2),
+                surface_height(grid, grid.nx - 3),
+            )
+        }),
+    ];
+    if positions.len() >= PARALLEL_MEASURE_PARTICLES {
+        exec.run(jobs);
+    } else {
+        jobs.into_iter().for_each(|job| job());
+    }
+    let (kinetic_energy, rms_speed, max_speed) = energy;
+    let (volume, surface_left, surface_right) = grid_figures;
     StepDiagnostics {
         particles: positions.len(),
         kinetic_energy,
@@ -277,19 +317,38 @@ pub fn measure(
             0.0
         },
         fluid_cells: grid.fluid_cells.len(),
-        front_x: front::front_position(
-            positions,
-            if positions.is_empty() {
-                0.0
-            } else {
-                rest_volume / positions.len() as f32
-            },
-            grid.cell_size,
-            grid.cell_size * (grid.nx - 1) as f32,
-            grid.cell_size,
-        ),
-        surface_left: surface_height(grid, 2),
-        surface_right: surface_height(grid, grid.nx - 3),
+        front_x,
+        surface_left,
+        surface_right,
         ..Default::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::SceneKind;
+    use crate::sim::parallel::{ScopedThreads, Serial};
+
+    #[test]
+    fn measuring_on_many_threads_gives_the_one_thread_figures() {
+        // 25,752 particles: above the split, so the three passes run on their own threads.
+        let mut sim = crate::sim::test_scenes::simulation(SceneKind::Tank, 100);
+        assert!(sim.positions.len() >= PARALLEL_MEASURE_PARTICLES);
+        for _ in 0..20 {
+            sim.step(1.0 / 60.0);
+        }
+        let rest_volume = sim.positions.len() as f32 * sim.state.particle_area();
+        let (grid, mass) = (&sim.state.grid, sim.state.particle_mass());
+        let (p, v) = (&sim.positions, &sim.velocities);
+        let one = measure(grid, p, v, mass, rest_volume, &Serial);
+        let many = measure(grid, p, v, mass, rest_volume, &ScopedThreads);
+        assert_eq!(one, many);
+        // Every pass delivered: none of its figures is left at zero.
+        assert!(one.kinetic_energy > 0.0 && one.rms_speed > 0.0 && one.max_speed > 0.0);
+        assert!(one.front_x > 1.0, "front {}", one.front_x);
+        assert!(one.volume_ratio > 0.9, "volume {}", one.volume_ratio);
+        // The grid pass (the water has run away from the right wall by now).
+        assert!(one.surface_left > 0.5, "{one:?}");
     }
 }

@@ -195,6 +195,7 @@ impl Simulation {
             &self.velocities,
             self.state.particle_mass(),
             rest_volume,
+            &Serial,
         );
         d.step = self.steps;
         d.t = self.time;
