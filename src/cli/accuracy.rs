@@ -332,16 +332,11 @@ pub fn measure(
                 period_error: kick.period_error,
                 front_change,
                 front_spread,
-                still_rms: mean_rms_speed(&still[STILL_STEPS / 2..]),
+                still_rms: super::bench::mean(&still[STILL_STEPS / 2..], |d| d.rms_speed),
             });
         }
     }
     Ok(rows)
-}
-
-/// Mean RMS speed over `steps`, m/s (0 for none).
-fn mean_rms_speed(steps: &[StepDiagnostics]) -> f32 {
-    steps.iter().map(|d| d.rms_speed).sum::<f32>() / steps.len().max(1) as f32
 }
 
 /// The rows as CSV.

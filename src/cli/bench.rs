@@ -126,7 +126,8 @@ fn run_scene_with(
         .collect()
 }
 
-fn mean(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -> f32) -> f32 {
+/// Mean of `f` over the steps of `history` (0 for none).
+pub(super) fn mean(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -> f32) -> f32 {
     history.iter().map(f).sum::<f32>() / history.len().max(1) as f32
 }
 
