@@ -195,7 +195,9 @@ fn sloshing_alternates_gravity_and_moves_the_water_and_settles_when_off() {
     assert!(hi - lo > 0.01, "centre of mass only moved {} m", hi - lo);
     app.world_mut().resource_mut::<SloshSettings>().enabled = false;
     // The scene's APIC barely damps the wave (as real water in a 1 m tank would not), so it
-    // does not stop within seconds; it must die away, not keep being driven.
+    // does not stop within seconds; it must die away, not keep being driven. At res 30 the
+    // twelfth second keeps 60% of the first's RMS speed (since the fill reaches the right
+    // wall, 2026-12-22); still driven, it would stay at the sloshing level.
     let mut settling = Vec::new();
     for _ in 0..(12 * 60) {
         app.update();
@@ -205,7 +207,7 @@ fn sloshing_alternates_gravity_and_moves_the_water_and_settles_when_off() {
     let second = |k: usize| settling[k * 60..(k + 1) * 60].iter().sum::<f32>() / 60.0;
     let (first, final_) = (second(0), second(11));
     assert!(
-        final_ < 0.6 * first && final_ < 0.5 * sloshing_rms,
+        final_ < 0.7 * first && final_ < 0.5 * sloshing_rms,
         "RMS speed {first} m/s in the first second after sloshing stopped, {final_} m/s in the \
          twelfth (at most {sloshing_rms} m/s while sloshing)"
     );

@@ -553,7 +553,7 @@ mod tests {
     fn the_slosh_scene_at_its_own_settings_keeps_nine_tenths_of_its_wave_over_an_ensemble() {
         // Issue #11's stretch goal at the scene's default is 80% of the first period's swing
         // left after five periods, the period within 2% of linear theory; the chart publishes
-        // 97 ± 1% for these settings, so the bound is 90%.
+        // 93 ± 1% for these settings, so the bound is 90%.
         let settings = slosh_scene_settings();
         assert_eq!(settings, Treatment::SubCellApicLoose.settings());
         // The ensemble the accuracy chart publishes, not one run that may be lucky.
@@ -597,6 +597,22 @@ mod tests {
         };
         let tight = still_rms(SLOSH_RES, &muller).expect("runs");
         assert!(tight > 5e-4, "RMS {tight:.2e} m/s at separation distance 1");
+        // The slosh scene's own 1 m tank, its tilt off. While its water was packed a diameter
+        // short of the right wall (`hex_block`'s count rounded down), it moved at 1.2e-3 m/s.
+        let resting = SloshSettings {
+            enabled: false,
+            ..SloshSettings::default()
+        };
+        let own = history(
+            SceneKind::Slosh,
+            SLOSH_RES,
+            &settings,
+            Some(resting),
+            STILL_STEPS as u64,
+        )
+        .expect("runs");
+        let own = super::super::bench::mean(&own[STILL_STEPS / 2..], |d| d.rms_speed);
+        assert!(own <= 5e-4, "RMS {own:.2e} m/s in the slosh tank at rest");
     }
 
     #[test]

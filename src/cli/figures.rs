@@ -54,7 +54,7 @@ pub struct FigureSpec {
 }
 
 /// Every published accuracy figure.
-pub const FIGURES: [FigureSpec; 8] = [
+pub const FIGURES: [FigureSpec; 10] = [
     FigureSpec {
         key: "still_rms_speed_5_10s_res50",
         label: "still water (still, res 50): RMS speed, mean over 5-10 s, m/s",
@@ -68,6 +68,16 @@ pub const FIGURES: [FigureSpec; 8] = [
     FigureSpec {
         key: "slosh_volume_max_60s_res150",
         label: "slosh (res 150, APIC, separation 0.9, 60 s): highest volume ratio",
+        bound: Bound::DeviationFromOne,
+    },
+    FigureSpec {
+        key: "slosh_volume_drift_min_60s_res150",
+        label: "slosh (res 150, APIC, separation 0.9, 60 s): lowest volume ratio over the first step's",
+        bound: Bound::DeviationFromOne,
+    },
+    FigureSpec {
+        key: "slosh_volume_drift_max_60s_res150",
+        label: "slosh (res 150, APIC, separation 0.9, 60 s): highest volume ratio over the first step's",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
@@ -149,6 +159,13 @@ pub fn measure(prefix: &str) -> Vec<(&'static str, f64)> {
         });
         out.push(("slosh_volume_min_60s_res150", lo as f64));
         out.push(("slosh_volume_max_60s_res150", hi as f64));
+        // The volume measure clips each cell at the rest density, so water at exactly that
+        // density on its starting lattice already reads 0.993 (the lattice aliases against the
+        // cells, up to 3.8% over in some): what the water gains or loses over the minute is
+        // its change from that first reading, as the speed/accuracy chart's drift takes it.
+        let first = h.first().map_or(1.0, |d| d.volume_ratio) as f64;
+        out.push(("slosh_volume_drift_min_60s_res150", lo as f64 / first));
+        out.push(("slosh_volume_drift_max_60s_res150", hi as f64 / first));
     }
     if wanted("dam") {
         let h = history(FluidSettings::default(), SceneKind::DamBreak, 64, 90);

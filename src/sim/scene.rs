@@ -196,16 +196,28 @@ pub struct Scene {
     pub slosh: Option<Slosh>,
 }
 
+/// How far, m, a centre of [`hex_block`] may lie beyond `r` inside its box: rounding, not room.
+const HEX_FIT: f32 = 1e-6;
+
 /// Hexagonally packed particles filling `[min, max]` (centres at least `r` inside).
+///
+/// A box whose width is a whole number of diameters (the 1 m slosh tank at res 150, or any
+/// resolution divisible by 3) holds a particle at both ends of every even row. The counts are taken with
+/// the same [`HEX_FIT`] of slack as the test that keeps each centre inside, so that rounding the
+/// quotient down (0.996 m over 4 mm came out at 248.99998 in f32) does not drop the last column: that
+/// left a gap of a diameter along the right wall, into which the water kept settling, and the
+/// resting slosh tank moved at 1.2 mm/s RMS, 4 mm/s beside that wall.
 pub fn hex_block(min: Vec2, max: Vec2, r: f32) -> Vec<Vec2> {
     let (dx, dy) = (2.0 * r, 3f32.sqrt() * r);
-    let nx = ((max.x - min.x - 2.0 * r) / dx).floor().max(-1.0) as i64 + 1;
-    let ny = ((max.y - min.y - 2.0 * r) / dy).floor().max(-1.0) as i64 + 1;
+    let count =
+        |span: f32, step: f32| ((span - 2.0 * r + HEX_FIT) / step).floor().max(-1.0) as i64 + 1;
+    let nx = count(max.x - min.x, dx);
+    let ny = count(max.y - min.y, dy);
     let mut out = Vec::with_capacity((nx.max(0) * ny.max(0)) as usize);
     for j in 0..ny {
         for i in 0..nx {
             let x = min.x + r + dx * i as f32 + if j % 2 == 1 { r } else { 0.0 };
-            if x <= max.x - r + 1e-6 {
+            if x <= max.x - r + HEX_FIT {
                 out.push(Vec2::new(x, min.y + r + dy * j as f32));
             }
         }
@@ -216,6 +228,35 @@ pub fn hex_block(min: Vec2, max: Vec2, r: f32) -> Vec<Vec2> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_box_a_whole_number_of_diameters_wide_is_packed_to_both_walls() {
+        // The 1 m slosh tank at res 150: r = 2 mm, 250 diameters across. Rounding the count
+        // down dropped the last column of every even row, a diameter-wide gap along the right
+        // wall only.
+        let h = 1.0 / 150.0;
+        let r = RADIUS_PER_CELL * h;
+        let (min, max) = (Vec2::splat(h), Vec2::new(1.0, 0.5) + h);
+        let block = hex_block(min, max, r);
+        let bottom: Vec<f32> = block
+            .iter()
+            .filter(|p| p.y < min.y + 1.5 * r)
+            .map(|p| p.x)
+            .collect();
+        assert_eq!(bottom.len(), 250);
+        let left = bottom.iter().copied().fold(f32::MAX, f32::min) - min.x;
+        let right = max.x - bottom.iter().copied().fold(f32::MIN, f32::max);
+        assert!(
+            (left - r).abs() < 1e-5 && (right - r).abs() < 1e-5,
+            "gaps {left} / {right}"
+        );
+        // Half a diameter narrower, the last column no longer fits.
+        let narrower = hex_block(min, max - Vec2::new(r, 0.0), r);
+        assert_eq!(
+            narrower.iter().filter(|p| p.y < min.y + 1.5 * r).count(),
+            249
+        );
+    }
 
     #[test]
     fn hex_block_packs_at_rest_spacing_inside_its_box() {
