@@ -160,6 +160,35 @@ fn run_scene_with(
         .collect()
 }
 
+/// Median of `f` over the steps of `history` (0 for none; the upper one of an even count, as
+/// the scaling chart and the README's tables take it): what a step takes, a stall of the
+/// machine aside.
+pub(super) fn median(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -> f32) -> f32 {
+    let mut v: Vec<f32> = history.iter().map(f).collect();
+    v.sort_by(f32::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// The median of each point's timing rounds, in place of its first timing.
+///
+/// On this project's VM a run's speed moves by up to a third from one minute to the next (its
+/// host's load comes and goes), far more than within one 180-step run. So each point's tank is
+/// timed again in [`TIMING_ROUNDS`] rounds that go through all the points in turn, and a point
+/// takes the median of its rounds: every point then samples the same spells.
+fn median_of_rounds(first: &mut [Measured], rounds: &[Vec<f32>]) {
+    for (k, m) in first.iter_mut().enumerate() {
+        let mut v: Vec<f32> = std::iter::once(m.ms_per_step)
+            .chain(rounds.iter().map(|r| r[k]))
+            .collect();
+        v.sort_by(f32::total_cmp);
+        m.ms_per_step = v[v.len() / 2];
+    }
+}
+
+/// Timing rounds of the speed/accuracy chart beyond each point's first run (none with
+/// `--quick`): three runs a point in all.
+const TIMING_ROUNDS: usize = 2;
+
 /// Mean of `f` over the steps of `history` (0 for none).
 pub(super) fn mean(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -> f32) -> f32 {
     history.iter().map(f).sum::<f32>() / history.len().max(1) as f32
@@ -181,6 +210,19 @@ fn mean_stages(history: &[StepDiagnostics]) -> StageTimes {
         s.diagnose += t.diagnose / n;
     }
     s
+}
+
+/// The median step of one more timed tank run of `c`, as [`measure`] times it.
+fn tank_ms(c: &Config, sizes: &Sizes) -> f32 {
+    let tank = run_scene_with(
+        &c.settings,
+        SceneKind::Tank,
+        c.resolution,
+        sizes.warmup + sizes.timed,
+        None,
+        c.surface,
+    );
+    median(&tank[sizes.warmup as usize..], |d| d.step_ms)
 }
 
 fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
@@ -222,7 +264,7 @@ fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
     let front = dam.last().map(|d| d.front_x).unwrap_or(0.0);
     Measured {
         particles: timed.last().map(|d| d.particles).unwrap_or(0),
-        ms_per_step: mean(timed, |d| d.step_ms),
+        ms_per_step: median(timed, |d| d.step_ms),
         div_rms: mean(timed, |d| d.div_rms),
         volume_drift: slosh
             .iter()
@@ -406,8 +448,9 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
     } else {
         &StabilityCase::ALL
     };
+    let timing_rounds = if args.quick { 0 } else { TIMING_ROUNDS };
     let total = 1
-        + configs.len()
+        + configs.len() * (1 + timing_rounds)
         + rate_res.len() * fills.len()
         + 4 * fills.len()
         + stage_res.len()
@@ -437,6 +480,20 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         measured.push(measure(c, &sizes, reference_front));
         bar.inc(1);
     }
+    let rounds: Vec<Vec<f32>> = (0..timing_rounds)
+        .map(|round| {
+            configs
+                .iter()
+                .map(|c| {
+                    bar.set_message(format!("{}, timing round {}", c.label, round + 2));
+                    let ms = tank_ms(c, &sizes);
+                    bar.inc(1);
+                    ms
+                })
+                .collect()
+        })
+        .collect();
+    median_of_rounds(&mut measured, &rounds);
     let csv = speed_accuracy_csv(&configs, &measured);
     std::fs::write(args.out.join("speed_accuracy.csv"), &csv).map_err(|e| e.to_string())?;
     both(
@@ -462,7 +519,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
                         Some(f),
                     );
                     let timed = &h[sizes.warmup as usize..];
-                    let ms = mean(timed, |d| d.step_ms);
+                    let ms = median(timed, |d| d.step_ms);
                     let n = timed.last().map(|d| d.particles).unwrap_or(0);
                     let _ = writeln!(
                         rates_csv,
@@ -640,5 +697,49 @@ mod tests {
             .map(|c| c.label)
             .collect();
         assert_eq!(labels, ["cell surface", "sub-cell surface"]);
+    }
+
+    #[test]
+    fn a_stalled_step_moves_the_mean_step_time_but_not_the_median() {
+        let steps = |ms: &[f32]| -> Vec<StepDiagnostics> {
+            ms.iter()
+                .map(|&step_ms| StepDiagnostics {
+                    step_ms,
+                    ..default()
+                })
+                .collect()
+        };
+        // Five steps of 2 ms and one stall of 200 ms: the median is 2, the mean 35.
+        let h = steps(&[2.0, 2.0, 200.0, 2.0, 2.0, 2.0]);
+        assert_eq!(median(&h, |d| d.step_ms), 2.0);
+        assert!(mean(&h, |d| d.step_ms) > 30.0);
+        // The upper middle of an even count, as the scaling chart takes it; none is 0.
+        assert_eq!(median(&steps(&[4.0, 1.0, 3.0, 2.0]), |d| d.step_ms), 3.0);
+        assert_eq!(median(&[], |d| d.step_ms), 0.0);
+    }
+
+    #[test]
+    fn a_point_in_a_slow_spell_takes_the_median_of_its_rounds() {
+        // Point 0 ran its first timing in a slow spell (9 ms), then 4 and 5; point 1 was steady.
+        let mut first = vec![
+            Measured {
+                ms_per_step: 9.0,
+                ..default()
+            },
+            Measured {
+                ms_per_step: 3.0,
+                ..default()
+            },
+        ];
+        median_of_rounds(&mut first, &[vec![4.0, 3.1], vec![5.0, 2.9]]);
+        assert_eq!(first[0].ms_per_step, 5.0);
+        assert_eq!(first[1].ms_per_step, 3.0);
+        // No rounds (`--quick`): the first timing stands.
+        let mut alone = vec![Measured {
+            ms_per_step: 9.0,
+            ..default()
+        }];
+        median_of_rounds(&mut alone, &[]);
+        assert_eq!(alone[0].ms_per_step, 9.0);
     }
 }
