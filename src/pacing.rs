@@ -108,6 +108,22 @@ pub fn max_steps_per_frame(step_ms: f32, other_ms: f32, min_fps: f32, limit: u32
     (steps.min(limit as f32) as u32).clamp(1, limit.max(1))
 }
 
+/// The virtual time the next frame may add so that it runs at most `max_steps` fixed steps of
+/// `dt`, with `overstep` already accumulated: as much as fits under `max_steps + 1` steps.
+///
+/// A cap of `max_steps·dt` ran the same number of steps but dropped each long frame's remainder
+/// beyond them, the part of a step it had not yet used. Now only what would take a whole step
+/// more is dropped. At res 200 on the 16-core device (106,908 particles, about 13 ms a step,
+/// two steps a frame allowed) that took pacing from 58.9–59.1 to 59.3 fixed steps a second in
+/// three interleaved pairs at about 210 FPS (2026-12-22); pacing off runs 60.0. What is still
+/// lost goes on frames longer than three steps, where a step needed many sub-steps.
+pub fn paced_max_delta(dt: Duration, max_steps: u32, overstep: Duration) -> Duration {
+    let room = dt * (max_steps.max(1) + 1);
+    room.saturating_sub(overstep)
+        .saturating_sub(Duration::from_micros(1))
+        .max(dt * max_steps.max(1) / 2)
+}
+
 /// Smoothing of the measured times (weight of the newest sample).
 const SMOOTHING: f32 = 0.3;
 
@@ -160,7 +176,7 @@ fn finish_fixed_loop(
     };
     pacing.limiting = pacing.max_steps < limit;
     let max_delta = if pacing.limiting {
-        dt * pacing.max_steps
+        paced_max_delta(dt, pacing.max_steps, fixed.overstep())
     } else {
         BEVY_MAX_DELTA
     };
@@ -178,6 +194,40 @@ mod tests {
         // 2 ms steps, 5 ms of drawing: 30 FPS leaves 28 ms, 14 steps.
         assert_eq!(max_steps_per_frame(2.0, 5.0, 30.0, 15), 14);
         assert_eq!(max_steps_per_frame(0.5, 5.0, 30.0, 15), 15);
+    }
+
+    #[test]
+    fn a_paced_frame_runs_at_most_its_steps_and_keeps_the_rest_of_a_step() {
+        let dt = Duration::from_secs_f64(1.0 / 60.0);
+        // Bevy's fixed loop: the steps a frame runs and the overstep it leaves.
+        let run = |overstep: Duration, delta: Duration, max_delta: Duration| {
+            let total = overstep + delta.min(max_delta);
+            let steps = (total.as_secs_f64() / dt.as_secs_f64()).floor() as u32;
+            (steps, total - dt * steps)
+        };
+        for max_steps in [1, 2, 5] {
+            for overstep_ms in [0.0, 5.0, 16.0] {
+                let overstep = Duration::from_secs_f64(overstep_ms / 1e3);
+                let cap = paced_max_delta(dt, max_steps, overstep);
+                // However long the frame, no more than `max_steps` steps.
+                let (steps, _) = run(overstep, Duration::from_secs(1), cap);
+                assert!(steps <= max_steps, "{steps} > {max_steps}");
+                assert!(
+                    steps + 1 >= max_steps,
+                    "{steps} steps for a cap of {max_steps}"
+                );
+            }
+        }
+        // Two steps allowed, 4 ms carried over, a 40 ms frame: two steps run and the 10.7 ms
+        // left stays for the next frame (the old cap of 33.3 ms kept 4 ms and dropped 6.7).
+        let overstep = Duration::from_millis(4);
+        let (steps, left) = run(
+            overstep,
+            Duration::from_millis(40),
+            paced_max_delta(dt, 2, overstep),
+        );
+        assert_eq!(steps, 2);
+        assert!((left.as_secs_f64() - 0.0107).abs() < 1e-4, "{left:?}");
     }
 
     #[test]
