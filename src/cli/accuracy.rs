@@ -328,16 +328,19 @@ pub(super) fn slosh_kick_ensemble(
 
 /// Still water's RMS speed at `resolution` with `settings`, mean over 5–10 s, m/s.
 pub(super) fn still_rms(resolution: u32, settings: &FluidSettings) -> Result<f32, String> {
-    let still = history(
-        SceneKind::Still,
-        resolution,
-        settings,
-        None,
-        STILL_STEPS as u64,
-    )?;
-    Ok(super::bench::mean(&still[STILL_STEPS / 2..], |d| {
-        d.rms_speed
-    }))
+    resting_rms(SceneKind::Still, resolution, settings, None)
+}
+
+/// The RMS speed of `kind` at `resolution`, mean over 5–10 s, m/s; `slosh` replaces the
+/// file's tilt when given (as in [`history`]).
+pub(super) fn resting_rms(
+    kind: SceneKind,
+    resolution: u32,
+    settings: &FluidSettings,
+    slosh: Option<SloshSettings>,
+) -> Result<f32, String> {
+    let h = history(kind, resolution, settings, slosh, STILL_STEPS as u64)?;
+    Ok(super::bench::mean(&h[STILL_STEPS / 2..], |d| d.rms_speed))
 }
 
 /// Measures every resolution with every treatment.
@@ -603,15 +606,7 @@ mod tests {
             enabled: false,
             ..SloshSettings::default()
         };
-        let own = history(
-            SceneKind::Slosh,
-            SLOSH_RES,
-            &settings,
-            Some(resting),
-            STILL_STEPS as u64,
-        )
-        .expect("runs");
-        let own = super::super::bench::mean(&own[STILL_STEPS / 2..], |d| d.rms_speed);
+        let own = resting_rms(SceneKind::Slosh, SLOSH_RES, &settings, Some(resting)).expect("runs");
         assert!(own <= 5e-4, "RMS {own:.2e} m/s in the slosh tank at rest");
     }
 

@@ -164,9 +164,13 @@ fn run_scene_with(
 /// the scaling chart and the README's tables take it): what a step takes, a stall of the
 /// machine aside.
 pub(super) fn median(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -> f32) -> f32 {
-    let mut v: Vec<f32> = history.iter().map(f).collect();
+    upper_median(history.iter().map(f).collect()).unwrap_or(0.0)
+}
+
+/// The middle of `v` once sorted, the upper one of an even count (`None` when empty).
+pub(super) fn upper_median(mut v: Vec<f32>) -> Option<f32> {
     v.sort_by(f32::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(0.0)
+    v.get(v.len() / 2).copied()
 }
 
 /// The median of each point's timing rounds, in place of its first timing.
@@ -177,11 +181,8 @@ pub(super) fn median(history: &[StepDiagnostics], f: impl Fn(&StepDiagnostics) -
 /// takes the median of its rounds: every point then samples the same spells.
 fn median_of_rounds(first: &mut [Measured], rounds: &[Vec<f32>]) {
     for (k, m) in first.iter_mut().enumerate() {
-        let mut v: Vec<f32> = std::iter::once(m.ms_per_step)
-            .chain(rounds.iter().map(|r| r[k]))
-            .collect();
-        v.sort_by(f32::total_cmp);
-        m.ms_per_step = v[v.len() / 2];
+        let runs = std::iter::once(m.ms_per_step).chain(rounds.iter().map(|r| r[k]));
+        m.ms_per_step = upper_median(runs.collect()).unwrap_or(m.ms_per_step);
     }
 }
 
@@ -212,9 +213,9 @@ fn mean_stages(history: &[StepDiagnostics]) -> StageTimes {
     s
 }
 
-/// The median step of one more timed tank run of `c`, as [`measure`] times it.
-fn tank_ms(c: &Config, sizes: &Sizes) -> f32 {
-    let tank = run_scene_with(
+/// The timed steps of one tank run of `c`, after its warm-up.
+fn timed_tank(c: &Config, sizes: &Sizes) -> Vec<StepDiagnostics> {
+    let mut tank = run_scene_with(
         &c.settings,
         SceneKind::Tank,
         c.resolution,
@@ -222,19 +223,12 @@ fn tank_ms(c: &Config, sizes: &Sizes) -> f32 {
         None,
         c.surface,
     );
-    median(&tank[sizes.warmup as usize..], |d| d.step_ms)
+    tank.drain(..(sizes.warmup as usize).min(tank.len()));
+    tank
 }
 
 fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
-    let tank = run_scene_with(
-        &c.settings,
-        SceneKind::Tank,
-        c.resolution,
-        sizes.warmup + sizes.timed,
-        None,
-        c.surface,
-    );
-    let timed = &tank[sizes.warmup as usize..];
+    let timed = &timed_tank(c, sizes)[..];
     let small = (c.resolution / 2).max(16);
     let slosh = run_scene_with(
         &c.settings,
@@ -486,7 +480,7 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
                 .iter()
                 .map(|c| {
                     bar.set_message(format!("{}, timing round {}", c.label, round + 2));
-                    let ms = tank_ms(c, &sizes);
+                    let ms = median(&timed_tank(c, &sizes), |d| d.step_ms);
                     bar.inc(1);
                     ms
                 })

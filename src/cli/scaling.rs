@@ -49,12 +49,11 @@ pub struct ScalingRow {
 fn median_step_ms(csv: &str) -> Option<f32> {
     let mut lines = csv.lines();
     let col = lines.next()?.split(',').position(|h| h == "step_ms")?;
-    let mut v: Vec<f32> = lines
+    let v = lines
         .skip(20)
         .filter_map(|l| l.split(',').nth(col)?.parse().ok())
         .collect();
-    v.sort_by(f32::total_cmp);
-    v.get(v.len() / 2).copied()
+    super::bench::upper_median(v)
 }
 
 /// Reads the "mean ms per stage: integrate 0.06, sort 0.52, …" line of a run summary.
