@@ -249,7 +249,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn separation_is_what_damps_the_slosh_and_taking_it_away_costs_volume() {
+    fn separation_is_what_damps_the_slosh_and_the_water_keeps_its_volume_either_way() {
         let all = variants();
         let pick = |name: &str| all.iter().find(|(l, _)| *l == name).cloned().unwrap();
         let rows = measure(
@@ -260,7 +260,7 @@ mod tests {
         )
         .unwrap();
         let (defaults, off) = (&rows[0], &rows[1]);
-        // Without separation the wave keeps clearly more of its amplitude (29% against 41%,
+        // Without separation the wave keeps clearly more of its amplitude (33% against 48%,
         // sixteen runs each, when measured)...
         assert!(
             off.kept > defaults.kept + 0.1,
@@ -270,18 +270,12 @@ mod tests {
         );
         // ...with the period still near linear theory...
         assert!(defaults.period_error.abs() < 0.03 && off.period_error.abs() < 0.03);
-        // ...but the water compresses as the particles clump.
-        assert!(
-            defaults.volume_min > 0.98,
-            "defaults {}",
-            defaults.volume_min
-        );
-        assert!(
-            off.volume_min < defaults.volume_min - 0.01,
-            "volume {} without separation against {}",
-            off.volume_min,
-            defaults.volume_min
-        );
+        // ...and, since one-cell holes in the water are fluid (no longer free surface that the
+        // water around rushes into), the clumping without separation no longer costs volume:
+        // 0.9895 against 0.9918 over the bench's 60 s (it was 0.870).
+        for (row, name) in [(defaults, "defaults"), (off, "separation off")] {
+            assert!(row.volume_min > 0.98, "{name}: volume {}", row.volume_min);
+        }
         assert!(csv(&rows).lines().count() == 3);
     }
 }

@@ -553,16 +553,16 @@ mod tests {
     use crate::sim::Transfer;
 
     #[test]
-    fn the_slosh_scene_at_its_own_settings_keeps_nine_tenths_of_its_wave_over_an_ensemble() {
-        // Issue #11's stretch goal at the scene's default is 80% of the first period's swing
-        // left after five periods, the period within 2% of linear theory; the chart publishes
-        // 93 ± 1% for these settings, so the bound is 90%.
+    fn the_slosh_scene_at_its_own_settings_keeps_four_fifths_of_its_wave_over_an_ensemble() {
+        // Issue #11's stretch goal at the scene's default, and its goal at res 100, is 80% of
+        // the first period's swing left after five periods, the period within 2% of linear
+        // theory (the chart publishes 87 ± 2% for these settings).
         let settings = slosh_scene_settings();
         assert_eq!(settings, Treatment::SubCellApicLoose.settings());
         // The ensemble the accuracy chart publishes, not one run that may be lucky.
         let runs = kick_runs(SLOSH_RES);
         let kick = slosh_kick_ensemble(SLOSH_RES, &settings, runs).expect("runs");
-        assert!(kick.kept >= 0.9, "kept {:.0}%", 100.0 * kick.kept);
+        assert!(kick.kept >= 0.8, "kept {:.0}%", 100.0 * kick.kept);
         assert!(
             kick.period_error.abs() <= 0.02,
             "period error {}",
@@ -571,7 +571,7 @@ mod tests {
     }
 
     /// The `slosh` scene file's resolution.
-    const SLOSH_RES: u32 = 150;
+    const SLOSH_RES: u32 = 100;
 
     /// The settings the `slosh` scene file loads, checked to be at [`SLOSH_RES`].
     fn slosh_scene_settings() -> FluidSettings {
@@ -587,27 +587,27 @@ mod tests {
 
     #[test]
     fn still_water_at_the_slosh_scenes_settings_stays_under_half_a_millimetre_a_second() {
-        // Issue #11: still water as still as before the sub-cell surface, at most 5e-4 m/s.
-        // At Müller's separation distance the same grid and surface shimmer at 1.8e-3 m/s:
-        // separation's pushes, moves without a velocity, shake the sub-cell surface. This
-        // check must see that, or it would pass whatever the separation did.
+        // Issue #11: still water as still as before the sub-cell surface, at most 5e-4 m/s, in
+        // the `still` tank and in the slosh scene's own with its tilt off. While the sub-cell
+        // surface took the rest density for full water, the columns by the walls (whose splat
+        // reads low) put it half a cell low and shook: 1.0e-3 and 2.2e-3 m/s here.
         let settings = slosh_scene_settings();
-        let loose = still_rms(SLOSH_RES, &settings).expect("runs");
-        assert!(loose <= 5e-4, "RMS {loose:.2e} m/s at the scene's settings");
-        let muller = FluidSettings {
-            separation_distance: 1.0,
-            ..settings
-        };
-        let tight = still_rms(SLOSH_RES, &muller).expect("runs");
-        assert!(tight > 5e-4, "RMS {tight:.2e} m/s at separation distance 1");
-        // The slosh scene's own 1 m tank, its tilt off. While its water was packed a diameter
-        // short of the right wall (`hex_block`'s count rounded down), it moved at 1.2e-3 m/s.
+        let still = still_rms(SLOSH_RES, &settings).expect("runs");
+        assert!(still <= 5e-4, "RMS {still:.2e} m/s at the scene's settings");
         let resting = SloshSettings {
             enabled: false,
             ..SloshSettings::default()
         };
         let own = resting_rms(SceneKind::Slosh, SLOSH_RES, &settings, Some(resting)).expect("runs");
         assert!(own <= 5e-4, "RMS {own:.2e} m/s in the slosh tank at rest");
+        // The same measure must see moving water: the scene's own sloshing reads far above.
+        let sloshing = SloshSettings {
+            enabled: true,
+            ..SloshSettings::default()
+        };
+        let moving =
+            resting_rms(SceneKind::Slosh, SLOSH_RES, &settings, Some(sloshing)).expect("runs");
+        assert!(moving > 100.0 * 5e-4, "RMS {moving:.2e} m/s while sloshing");
     }
 
     #[test]

@@ -61,23 +61,23 @@ pub const FIGURES: [FigureSpec; 10] = [
         bound: Bound::AtMostOneAndAHalf,
     },
     FigureSpec {
-        key: "slosh_volume_min_60s_res150",
-        label: "slosh (res 150, APIC, separation 0.9, 60 s): lowest volume ratio",
+        key: "slosh_volume_min_60s_res100",
+        label: "slosh (res 100, APIC, separation 0.9, 60 s): lowest volume ratio",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
-        key: "slosh_volume_max_60s_res150",
-        label: "slosh (res 150, APIC, separation 0.9, 60 s): highest volume ratio",
+        key: "slosh_volume_max_60s_res100",
+        label: "slosh (res 100, APIC, separation 0.9, 60 s): highest volume ratio",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
-        key: "slosh_volume_drift_min_60s_res150",
-        label: "slosh (res 150, APIC, separation 0.9, 60 s): lowest volume ratio over the first step's",
+        key: "slosh_volume_drift_min_60s_res100",
+        label: "slosh (res 100, APIC, separation 0.9, 60 s): lowest volume ratio over the first step's",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
-        key: "slosh_volume_drift_max_60s_res150",
-        label: "slosh (res 150, APIC, separation 0.9, 60 s): highest volume ratio over the first step's",
+        key: "slosh_volume_drift_max_60s_res100",
+        label: "slosh (res 100, APIC, separation 0.9, 60 s): highest volume ratio over the first step's",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
@@ -153,19 +153,19 @@ pub fn measure(prefix: &str) -> Vec<(&'static str, f64)> {
     }
     if wanted("slosh") {
         // The scene's own resolution and options (its file chooses APIC and ghost fluid).
-        let h = history(FluidSettings::default(), SceneKind::Slosh, 150, 3600);
+        let h = history(FluidSettings::default(), SceneKind::Slosh, 100, 3600);
         let (lo, hi) = h.iter().fold((f32::MAX, f32::MIN), |(a, b), d| {
             (a.min(d.volume_ratio), b.max(d.volume_ratio))
         });
-        out.push(("slosh_volume_min_60s_res150", lo as f64));
-        out.push(("slosh_volume_max_60s_res150", hi as f64));
+        out.push(("slosh_volume_min_60s_res100", lo as f64));
+        out.push(("slosh_volume_max_60s_res100", hi as f64));
         // The volume measure clips each cell at the rest density, so water at exactly that
         // density on its starting lattice already reads 0.993 (the lattice aliases against the
         // cells, up to 3.8% over in some): what the water gains or loses over the minute is
         // its change from that first reading, as the speed/accuracy chart's drift takes it.
         let first = h.first().map_or(1.0, |d| d.volume_ratio) as f64;
-        out.push(("slosh_volume_drift_min_60s_res150", lo as f64 / first));
-        out.push(("slosh_volume_drift_max_60s_res150", hi as f64 / first));
+        out.push(("slosh_volume_drift_min_60s_res100", lo as f64 / first));
+        out.push(("slosh_volume_drift_max_60s_res100", hi as f64 / first));
     }
     if wanted("dam") {
         let h = history(FluidSettings::default(), SceneKind::DamBreak, 64, 90);

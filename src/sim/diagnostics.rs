@@ -236,6 +236,11 @@ pub fn read_body(grid: &MacGrid, body: &super::Obstacle) -> BodyReading {
 /// Free-surface height above the floor in column `i`: the half-rest-density level, scanning up
 /// from the floor through dense cells. Reads the column 2½ cells from the wall, the nearest whose
 /// density the wall does not thin.
+///
+/// The scan steps over a single sparse cell with dense water above it: a one-cell gap in the
+/// particles inside the water, not the surface. Stopping there read the slosh tank's right
+/// surface 0.05–0.35 m low for one step in a few hundred at res 200, which the amplitude kept
+/// (a peak-to-peak) took as a wave four times the height.
 pub fn surface_height(grid: &MacGrid, i: usize) -> f32 {
     if grid.rest_density <= 0.0 {
         return 0.0;
@@ -245,8 +250,16 @@ pub fn surface_height(grid: &MacGrid, i: usize) -> f32 {
     if fill(grid, grid.index(i, j)) < 0.5 {
         return 0.0;
     }
-    while j + 1 < grid.ny - 1 && fill(grid, grid.index(i, j + 1)) >= 0.5 {
-        j += 1;
+    let top = grid.ny - 1;
+    let dense = |j: usize| j < top && fill(grid, grid.index(i, j)) >= 0.5;
+    loop {
+        if dense(j + 1) {
+            j += 1;
+        } else if dense(j + 2) {
+            j += 2;
+        } else {
+            break;
+        }
     }
     let (fa, fb) = (
         fill(grid, grid.index(i, j)),
@@ -350,5 +363,34 @@ mod tests {
         assert!(one.volume_ratio > 0.9, "volume {}", one.volume_ratio);
         // The grid pass (the water has run away from the right wall by now).
         assert!(one.surface_left > 0.5, "{one:?}");
+    }
+
+    #[test]
+    fn a_one_cell_gap_inside_the_water_is_not_the_surface() {
+        // A column 20 cells deep at the rest density, then half a cell of surface.
+        let mut grid = MacGrid::new(8, 40, 0.1);
+        grid.rest_density = 4.0;
+        let i = 3;
+        for j in 1..=20 {
+            let c = grid.index(i, j);
+            grid.density[c] = 4.0;
+        }
+        let c = grid.index(i, 21);
+        grid.density[c] = 0.0;
+        let full = surface_height(&grid, i);
+        // The surface crosses half the rest density at the face between rows 20 and 21.
+        assert!((full - 2.0).abs() < 1e-5, "{full}");
+        // A sparse cell at row 10 changes nothing.
+        let gap = grid.index(i, 10);
+        grid.density[gap] = 1.0;
+        assert_eq!(surface_height(&grid, i), full);
+        // Two sparse cells on top of each other are air: the surface is below them.
+        let above = grid.index(i, 11);
+        grid.density[above] = 1.0;
+        assert!(
+            surface_height(&grid, i) < 1.0,
+            "{}",
+            surface_height(&grid, i)
+        );
     }
 }

@@ -26,7 +26,8 @@
 //!
 //! # Accuracy
 //! - The free surface is placed inside its cell, where the particle density falls to half the
-//!   rest density (a ghost-fluid pressure boundary, [`pressure::surface_fraction`]).
+//!   density of the water beside it (a ghost-fluid pressure boundary,
+//!   [`pressure::surface_fraction`]).
 //! - Faces between two air cells are not extrapolated; the grid-to-particle step renormalises
 //!   over faces that touch fluid or solid, as Müller does. Particles at a thin splash see fewer
 //!   faces and fall back on their own velocity.

@@ -164,28 +164,34 @@ fn large_time_step_stays_stable_by_substepping() {
 fn dam_break_front_follows_martin_and_moyce() {
     // Martin & Moyce (1952), square column: Z = x/a ≈ 2.56 at T = t·√(2g/a) ≈ 2.2, i.e. t = 0.5 s for a = 1 m.
     // Inviscid solvers lead the experiment by some 5–10% (gate removal, bed friction).
-    let mut sim = scene(SceneKind::DamBreak, 48);
-    // 0.9 s: with the scene's APIC the front reaches the far wall just before 1 s.
-    let history = run_for(&mut sim, 0.9, 1.0 / 60.0);
-    let front = history[29].front_x;
-    assert!(
-        (2.45..2.95).contains(&front),
-        "front at {front} m after 0.5 s"
-    );
-    // Until it reaches the far wall at 6 m, the front never moves back by more than a particle
-    // radius (the rightmost particle of the last wet bin jostles; the old cell measure jumped
-    // back by metres).
-    let last = history.last().unwrap().front_x;
-    assert!(last < 5.9, "reached the wall already: {last}");
-    let r = sim.state.particle_radius;
-    for w in history.windows(2) {
-        assert!(
-            w[1].front_x >= w[0].front_x - r,
-            "the front retreated from {} to {} m at step {}",
-            w[0].front_x,
-            w[1].front_x,
-            w[1].step
-        );
+    for res in [40, 48, 64, 96] {
+        let mut sim = scene(SceneKind::DamBreak, res);
+        // 0.9 s: with the scene's APIC the front reaches the far wall just before 1 s.
+        let history = run_for(&mut sim, 0.9, 1.0 / 60.0);
+        if res == 48 {
+            let front = history[29].front_x;
+            assert!(
+                (2.45..2.95).contains(&front),
+                "front at {front} m after 0.5 s"
+            );
+        }
+        // Until it reaches the far wall at 6 m, the front never moves back by more than a
+        // particle diameter: the rightmost particle of the last wet bin jostles, and the tip
+        // particle may splash out of the band above the floor, leaving the one behind it (at
+        // res 48, 1.1 radii once). The old cell measure jumped back by metres; before one-cell
+        // holes in the water were filled, this one fell back 0.25 m (17 radii) once at res 40.
+        let last = history.last().unwrap().front_x;
+        assert!(last < 5.9, "res {res}: reached the wall already: {last}");
+        let d = 2.0 * sim.state.particle_radius;
+        for w in history.windows(2) {
+            assert!(
+                w[1].front_x >= w[0].front_x - d,
+                "res {res}: the front retreated from {} to {} m at step {}",
+                w[0].front_x,
+                w[1].front_x,
+                w[1].step
+            );
+        }
     }
 }
 

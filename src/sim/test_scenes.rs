@@ -39,7 +39,7 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
             sub_cell_surface: true,
             transfer: Transfer::Apic,
             separation_distance: 0.9,
-            ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 150, Vec2::new(1.0, 0.5))
+            ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 100, Vec2::new(1.0, 0.5))
         },
         SceneKind::Float => SceneSpec {
             bodies: vec![BodySpec {

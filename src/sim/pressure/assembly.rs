@@ -2,7 +2,8 @@
 //!
 //! For fluid cell `c` the diagonal is the sum of its four neighbours' weights (0 through a solid
 //! face, 1 to a fluid cell, 1 to air with the surface at the air cell's centre, `1/θ` with the
-//! sub-cell surface: the ghost-fluid weight of Gibou et al. 2002), and the right-hand side is the
+//! sub-cell surface: the ghost-fluid weight of Gibou et al. 2002, `θ` from the densities of the
+//! air cell, `c` and the cell beyond `c`), and the right-hand side is the
 //! drift target minus the velocity divergence (Bridson, *Fluid Simulation for Computer
 //! Graphics*, ch. 5).
 //!
@@ -15,7 +16,7 @@
 //! profile at res 200 the cell-by-cell loop took about 7 ns a fluid cell, most of it branches on
 //! the neighbours' types; the runs take about 2.
 
-use super::{PressureSystem, drift_for, surface_fraction_of};
+use super::{PressureSystem, drift_for, surface_fraction_of, surface_reference};
 use crate::sim::CellType;
 use crate::sim::cpu::avx2_twins;
 
@@ -109,25 +110,25 @@ fn run_body<const SUB_CELL: bool>(
     );
     let rest = f.rest_density;
     for k in 0..n {
-        // `surface_fraction`'s arithmetic, computed whether or not the neighbour is air.
-        let fa = dc[k] / rest;
-        let weight = |t: CellType, dn: f32| {
+        // `surface_fraction`'s arithmetic, computed whether or not the neighbour is air; the
+        // reference density comes from the neighbour on the far side.
+        let weight = |t: CellType, dn: f32, far: CellType, d_far: f32| {
             if t == CellType::Solid {
                 0.0
             } else if SUB_CELL && t == CellType::Air {
-                1.0 / surface_fraction_of(fa, dn, rest)
+                1.0 / surface_fraction_of(dc[k], dn, surface_reference(far, d_far, rest))
             } else {
                 1.0
             }
         };
-        let sum = weight(tl[k], dl[k])
-            + weight(tr[k], dr[k])
-            + weight(td[k], dd[k])
-            + weight(tu[k], du[k]);
+        let sum = weight(tl[k], dl[k], tr[k], dr[k])
+            + weight(tr[k], dr[k], tl[k], dl[k])
+            + weight(td[k], dd[k], tu[k], du[k])
+            + weight(tu[k], du[k], td[k], dd[k]);
         let target = if f.drift == 0.0 {
             0.0
         } else {
-            drift_for(fa, f.drift)
+            drift_for(dc[k] / rest, f.drift)
         };
         let divergence = u1[k] - u0[k] + v1[k] - v0[k];
         let walled_in = sum == 0.0;

@@ -245,25 +245,53 @@ pub const MIN_SURFACE_FRACTION: f32 = 0.1;
 
 /// Where the free surface crosses the segment from fluid cell `c` to its air neighbour `n`, as a
 /// fraction `θ` of the cell size from `c`'s centre: where the splatted particle density,
-/// interpolated linearly between the two centres, falls to half the rest density (a flat
-/// surface through a cell centre gives that centre exactly half). `p = 0` is imposed there
-/// through a ghost pressure `p_n = p_c·(θ − 1)/θ` (Gibou, Fedkiw, Cheng & Kang 2002; Enright,
-/// Nguyen, Gibou & Fedkiw 2003), instead of at the air cell's centre (θ = 1), which puts the
-/// surface up to one cell too high.
+/// interpolated linearly between the two centres, falls to half the density of the water
+/// beside it ([`surface_reference`]; a flat surface through a cell centre gives that centre
+/// exactly half). `p = 0` is imposed there through a ghost pressure `p_n = p_c·(θ − 1)/θ`
+/// (Gibou, Fedkiw, Cheng & Kang 2002; Enright, Nguyen, Gibou & Fedkiw 2003), instead of at the
+/// air cell's centre (θ = 1), which puts the surface up to one cell too high.
 #[inline]
 pub fn surface_fraction(grid: &MacGrid, c: usize, n: usize) -> f32 {
     if grid.rest_density <= 0.0 {
         return 1.0;
     }
-    let rest = grid.rest_density;
-    surface_fraction_of(grid.density[c] / rest, grid.density[n], rest)
+    // The cell on the far side of `c` from `n`; fluid cells lie inside the solid ring, so it
+    // is on the grid.
+    let o = 2 * c - n;
+    let reference = surface_reference(grid.cell_type[o], grid.density[o], grid.rest_density);
+    surface_fraction_of(grid.density[c], grid.density[n], reference)
 }
 
-/// [`surface_fraction`] from a fluid cell at `relative_density` (its density over `rest`, which
-/// must be positive) to an air cell of density `air_density`.
+/// Smallest and largest [`surface_reference`], as shares of the rest density.
+pub const SURFACE_REFERENCE_RANGE: (f32, f32) = (0.5, 1.25);
+
+/// The density of full water that the surface between a fluid cell and its air neighbour is
+/// half of: that of the cell on the fluid cell's far side where it is fluid (clamped into
+/// [`SURFACE_REFERENCE_RANGE`] of `rest`), else the rest density.
+///
+/// The splat reads low beside a wall: part of each centre's kernel lies inside the wall, and
+/// particles keep a radius from it, so a cell of full water by a wall holds 65–80% of the rest
+/// density. Measured against the rest density such a cell looked half empty and put the surface
+/// up to half a cell low in the columns by the walls, where it then jumped from step to step
+/// and shook the water (at res 100 the top row by a wall moved at 2.3e-2 m/s, twenty times the
+/// rest of the tank). The cell beside it on the same line holds water packed the same way, so
+/// the ratio places the surface level with the open water's. The clamp keeps a splash's sparse
+/// or a clump's compressed cell from moving the surface far.
 #[inline(always)]
-fn surface_fraction_of(relative_density: f32, air_density: f32, rest: f32) -> f32 {
-    let (fa, fb) = (relative_density, air_density / rest);
+pub fn surface_reference(far_type: CellType, far_density: f32, rest: f32) -> f32 {
+    if far_type == CellType::Fluid {
+        let (lo, hi) = SURFACE_REFERENCE_RANGE;
+        far_density.clamp(lo * rest, hi * rest)
+    } else {
+        rest
+    }
+}
+
+/// [`surface_fraction`] from a fluid cell of density `fluid_density` to an air cell of density
+/// `air_density`, the surface lying where the density falls to half of `reference` (positive).
+#[inline(always)]
+fn surface_fraction_of(fluid_density: f32, air_density: f32, reference: f32) -> f32 {
+    let (fa, fb) = (fluid_density / reference, air_density / reference);
     let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
     theta.clamp(MIN_SURFACE_FRACTION, 1.0)
 }
@@ -292,7 +320,10 @@ fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool, exec: &impl Execu
     assert!(pressure.len() == n && density.len() == n && n_u >= n && n_v >= n);
     let to_air = |c: usize, a: usize, p: f32| {
         if ghost {
-            p / surface_fraction_of(density[c] / rest, density[a], rest)
+            // The far side of `c` from `a` (in bounds, as every neighbour of a fluid cell).
+            let o = 2 * c - a;
+            let reference = surface_reference(t[o], density[o], rest);
+            p / surface_fraction_of(density[c], density[a], reference)
         } else {
             p
         }
@@ -366,6 +397,48 @@ mod tests {
         grid.density[c] = 1.0;
         grid.density[up] = 0.0;
         assert_eq!(surface_fraction(&grid, c, up), MIN_SURFACE_FRACTION);
+    }
+
+    #[test]
+    fn the_surface_by_a_wall_sits_level_with_the_open_waters() {
+        // Two columns of the same water: one in the open, one beside a wall, where the splat
+        // reads a quarter low (part of each kernel lies in the wall). Both surfaces must sit at
+        // the same height; against the rest density the wall's sat 0.24 cells lower.
+        let mut grid = MacGrid::new(6, 6, 0.1);
+        grid.rest_density = 4.0;
+        let mut surface = |i: usize, scale: f32| {
+            for (j, d, t) in [
+                (1, 4.0, CellType::Fluid),
+                (2, 3.2, CellType::Fluid),
+                (3, 0.4, CellType::Air),
+            ] {
+                let c = grid.index(i, j);
+                grid.density[c] = scale * d;
+                grid.cell_type[c] = t;
+            }
+            surface_fraction(&grid, grid.index(i, 2), grid.index(i, 3))
+        };
+        let (open, by_wall) = (surface(3, 1.0), surface(1, 0.75));
+        // (0.8 − 0.5) / (0.8 − 0.1) in both columns.
+        assert!((open - 3.0 / 7.0).abs() < 1e-6, "open water {open}");
+        assert!((by_wall - open).abs() < 1e-6, "by the wall {by_wall}");
+        // Where there is no water beyond the cell, the rest density is the reference.
+        let lone = grid.index(3, 1);
+        grid.cell_type[lone] = CellType::Air;
+        let c = grid.index(3, 2);
+        let against_rest = (0.8 - 0.5) / (0.8 - 0.1);
+        assert!((surface_fraction(&grid, c, grid.index(3, 3)) - against_rest).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_sparse_or_packed_cell_beyond_moves_the_reference_only_within_its_range() {
+        let rest = 4.0;
+        let (lo, hi) = SURFACE_REFERENCE_RANGE;
+        assert_eq!(surface_reference(CellType::Fluid, 0.1, rest), lo * rest);
+        assert_eq!(surface_reference(CellType::Fluid, 40.0, rest), hi * rest);
+        assert_eq!(surface_reference(CellType::Fluid, 3.0, rest), 3.0);
+        assert_eq!(surface_reference(CellType::Solid, 3.0, rest), rest);
+        assert_eq!(surface_reference(CellType::Air, 3.0, rest), rest);
     }
 
     /// A box of fluid cells with a random-ish velocity field, open at the top.

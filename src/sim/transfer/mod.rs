@@ -120,6 +120,7 @@ pub fn particles_to_grid(
             }
         }
     }
+    fill_enclosed_holes(grid);
     collect_fluid_cells(grid);
 }
 
@@ -352,7 +353,41 @@ pub fn classify_cells(grid: &mut MacGrid, positions: &[Vec2]) {
             grid.cell_type[c] = CellType::Fluid;
         }
     }
+    fill_enclosed_holes(grid);
     collect_fluid_cells(grid);
+}
+
+/// Makes fluid every air cell that has no air neighbour and at least three fluid ones: a hole
+/// one cell wide inside the water, where no particle centre happened to fall this step.
+///
+/// Such a cell would be free surface, `p = 0` inside water under pressure, and the water
+/// around it would rush in. By a wall it happens every few steps, because the splat there
+/// holds fewer particles per cell (the slosh tank's column by its right wall about 60% of the
+/// rest density at res 200): the implosions shot single particles at 1–2 m/s out of a flow of
+/// 0.2 m/s and tore the surface by that wall. A cell open to the air on any side, or with fluid
+/// on fewer than three sides (the end of a slot that water has not reached), stays air.
+///
+/// A filled cell has no air neighbour, so no other candidate is next to it: the pass gives the
+/// same result in any order.
+fn fill_enclosed_holes(grid: &mut MacGrid) {
+    let (nx, ny) = (grid.nx, grid.ny);
+    if nx < 3 || ny < 3 {
+        return;
+    }
+    let t = &mut grid.cell_type;
+    for j in 1..ny - 1 {
+        for i in 1..nx - 1 {
+            let c = i + j * nx;
+            if t[c] != CellType::Air {
+                continue;
+            }
+            let around = [t[c - 1], t[c + 1], t[c - nx], t[c + nx]];
+            let fluid = around.iter().filter(|&&n| n == CellType::Fluid).count();
+            if fluid >= 3 && !around.contains(&CellType::Air) {
+                t[c] = CellType::Fluid;
+            }
+        }
+    }
 }
 
 /// Solid where the grid says solid, air elsewhere.
@@ -468,6 +503,44 @@ mod tests {
         assert_eq!(cells, grid.fluid_cells);
         assert_eq!(types[wall], CellType::Solid);
         assert!(cells.len() > 500, "{} fluid cells", cells.len());
+    }
+
+    #[test]
+    fn a_one_cell_hole_inside_the_water_is_fluid_but_a_slot_or_the_surface_stays_air() {
+        // One particle per cell over rows 1–6 of a 12 × 10 tank, except for (5, 3) inside the
+        // water, (1, 2) against the left wall, the end of a slot cut into the floor at (8, 1)
+        // (walls beside it), and (3, 6) in the top row, open to the air above.
+        let mut grid = MacGrid::new(12, 10, 0.1);
+        for c in [grid.index(7, 1), grid.index(9, 1)] {
+            grid.solid[c] = true;
+        }
+        let (hole, by_wall, slot, top) = ((5, 3), (1, 2), (8, 1), (3, 6));
+        let mut positions = Vec::new();
+        for j in 1..=6 {
+            for i in 1..11 {
+                if [hole, by_wall, slot, top].contains(&(i, j)) || (j == 1 && (i == 7 || i == 9)) {
+                    continue;
+                }
+                positions.push(Vec2::new((i as f32 + 0.5) * 0.1, (j as f32 + 0.5) * 0.1));
+            }
+        }
+        classify_cells(&mut grid, &positions);
+        let t = |(i, j): (usize, usize)| grid.cell_type[grid.index(i, j)];
+        assert_eq!(t(hole), CellType::Fluid, "hole inside the water");
+        assert_eq!(t(by_wall), CellType::Fluid, "hole against the wall");
+        assert_eq!(
+            t(slot),
+            CellType::Air,
+            "a slot's end, fluid on one side only"
+        );
+        assert_eq!(t(top), CellType::Air, "open to the air above");
+        assert!(grid.fluid_cells.contains(&(grid.index(5, 3) as u32)));
+        // The splat classifies the same way.
+        let mut splatted = MacGrid::new(12, 10, 0.1);
+        splatted.solid = grid.solid.clone();
+        let velocities = vec![Vec2::ZERO; positions.len()];
+        splat(&mut splatted, &positions, &velocities, &[], Transfer::Flip);
+        assert_eq!(splatted.cell_type, grid.cell_type);
     }
 
     #[test]
