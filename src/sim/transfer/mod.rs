@@ -368,24 +368,35 @@ pub fn classify_cells(grid: &mut MacGrid, positions: &[Vec2]) {
 /// on fewer than three sides (the end of a slot that water has not reached), stays air.
 ///
 /// A filled cell has no air neighbour, so no other candidate is next to it: the pass gives the
-/// same result in any order.
+/// same result in any order, and a row may be decided from its neighbours as they stood before
+/// it or after. Each stretch of a row is decided branch-free into a buffer and copied back, so
+/// the loop runs in vector registers (it scans every cell, about 72,000 at res 200, each
+/// sub-step: 107 µs cell by cell with branches).
 fn fill_enclosed_holes(grid: &mut MacGrid) {
+    const STRETCH: usize = 128;
     let (nx, ny) = (grid.nx, grid.ny);
     if nx < 3 || ny < 3 {
         return;
     }
     let t = &mut grid.cell_type;
+    let mut out = [CellType::Air; STRETCH];
     for j in 1..ny - 1 {
-        for i in 1..nx - 1 {
-            let c = i + j * nx;
-            if t[c] != CellType::Air {
-                continue;
+        let mut c0 = j * nx + 1;
+        let end = j * nx + nx - 1;
+        while c0 < end {
+            let len = (end - c0).min(STRETCH);
+            let at = |from: usize| &t[from..from + len];
+            let (centre, l, r, d, u) = (at(c0), at(c0 - 1), at(c0 + 1), at(c0 - nx), at(c0 + nx));
+            for k in 0..len {
+                let fluid = |x: CellType| u8::from(x == CellType::Fluid);
+                let air = |x: CellType| x == CellType::Air;
+                let wet = fluid(l[k]) + fluid(r[k]) + fluid(d[k]) + fluid(u[k]);
+                let open = air(l[k]) | air(r[k]) | air(d[k]) | air(u[k]);
+                let fill = air(centre[k]) & (wet >= 3) & !open;
+                out[k] = if fill { CellType::Fluid } else { centre[k] };
             }
-            let around = [t[c - 1], t[c + 1], t[c - nx], t[c + nx]];
-            let fluid = around.iter().filter(|&&n| n == CellType::Fluid).count();
-            if fluid >= 3 && !around.contains(&CellType::Air) {
-                t[c] = CellType::Fluid;
-            }
+            t[c0..c0 + len].copy_from_slice(&out[..len]);
+            c0 += len;
         }
     }
 }
@@ -541,6 +552,40 @@ mod tests {
         let velocities = vec![Vec2::ZERO; positions.len()];
         splat(&mut splatted, &positions, &velocities, &[], Transfer::Flip);
         assert_eq!(splatted.cell_type, grid.cell_type);
+    }
+
+    #[test]
+    fn filling_holes_stretch_by_stretch_matches_deciding_every_cell_from_the_old_types() {
+        // Random types (half fluid, a quarter each air and solid) on a grid wider than a stretch.
+        let (nx, ny) = (301, 40);
+        let mut grid = MacGrid::new(nx, ny, 0.1);
+        let mut seed = 11u32;
+        for j in 1..ny - 1 {
+            for i in 1..nx - 1 {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                grid.cell_type[i + j * nx] = match seed >> 30 {
+                    0 => CellType::Air,
+                    1 => CellType::Solid,
+                    _ => CellType::Fluid,
+                };
+            }
+        }
+        let old = grid.cell_type.clone();
+        let mut want = old.clone();
+        for j in 1..ny - 1 {
+            for i in 1..nx - 1 {
+                let c = i + j * nx;
+                let around = [old[c - 1], old[c + 1], old[c - nx], old[c + nx]];
+                let wet = around.iter().filter(|&&t| t == CellType::Fluid).count();
+                if old[c] == CellType::Air && wet >= 3 && !around.contains(&CellType::Air) {
+                    want[c] = CellType::Fluid;
+                }
+            }
+        }
+        fill_enclosed_holes(&mut grid);
+        assert_eq!(grid.cell_type, want);
+        let filled = (0..old.len()).filter(|&c| old[c] != want[c]).count();
+        assert!(filled > 20, "{filled} holes filled");
     }
 
     #[test]
