@@ -69,7 +69,7 @@ pub enum Command {
 pub enum SolverArg {
     /// Fixed-iteration SOR.
     Sor,
-    /// MIC(0)-preconditioned conjugate gradient.
+    /// Preconditioned conjugate gradient, to --tolerance (preconditioner: --preconditioner).
     Pcg,
 }
 

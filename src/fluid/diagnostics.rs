@@ -1,6 +1,6 @@
 //! The step's measurements as a resource, with a short history for the panel's plots.
 
-use super::stages::{ParticleQuery, TaskPoolExecutor, particle_slices};
+use super::stages::{ParticleQuery, StepTeam, particle_slices};
 use super::{FluidGrid, FluidSystems, ObstacleBody, SimClock, StepControl, SubstepPlan};
 use crate::sim::{StepDiagnostics, diagnostics};
 use bevy::prelude::*;
@@ -33,7 +33,7 @@ fn diagnose(
     mut clock: ResMut<SimClock>,
     mut plan: ResMut<SubstepPlan>,
     mut control: ResMut<StepControl>,
-    (time, obstacles): (Res<Time<Fixed>>, Query<&ObstacleBody>),
+    (time, obstacles, team): (Res<Time<Fixed>>, Query<&ObstacleBody>, Res<StepTeam>),
     mut out: ResMut<FluidDiagnostics>,
 ) {
     let t = Instant::now();
@@ -51,9 +51,11 @@ fn diagnose(
             v,
             state.particle_mass(),
             rest_volume,
-            &TaskPoolExecutor,
+            team.get(),
         )
     });
+    // The step's last batch: the team's helpers may sleep until the next step.
+    team.get().rest();
     plan.times.diagnose = t.elapsed().as_secs_f32() * 1000.0;
     d.step = clock.steps;
     d.t = clock.time;

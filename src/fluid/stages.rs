@@ -6,7 +6,7 @@ use super::{
 };
 use crate::sim::boundary::LeakCount;
 use crate::sim::diagnostics::elapsed_ms;
-use crate::sim::parallel::{Executor, Job};
+use crate::sim::parallel::{CHUNKS, Executor, Job};
 use crate::sim::team::Team;
 use crate::sim::{self, FluidParams, StageTimes, step};
 use bevy::prelude::*;
@@ -15,33 +15,34 @@ use bytemuck::TransparentWrapper;
 use std::time::Instant;
 
 pub(super) fn plugin(app: &mut App) {
-    app.add_systems(
-        FixedUpdate,
-        (start_step, cull_non_finite, prepare_params, start_clock)
-            .chain()
-            .in_set(FluidSystems::Prepare),
-    )
-    .add_systems(FluidSubstep, plan_substep.in_set(FluidSubstepSystems::Plan))
-    .add_systems(
-        FluidSubstep,
-        cull_non_finite.in_set(FluidSubstepSystems::Cull),
-    )
-    .add_systems(FixedUpdate, run_substeps.in_set(FluidSystems::Step))
-    .add_systems(
-        FluidSubstep,
-        integrate.in_set(FluidSubstepSystems::Integrate),
-    )
-    .add_systems(FluidSubstep, sort.in_set(FluidSubstepSystems::Sort))
-    .add_systems(FluidSubstep, separate.in_set(FluidSubstepSystems::Separate))
-    .add_systems(FluidSubstep, collide.in_set(FluidSubstepSystems::Collide))
-    .add_systems(FluidSubstep, to_grid.in_set(FluidSubstepSystems::ToGrid))
-    .add_systems(FluidSubstep, density.in_set(FluidSubstepSystems::Density))
-    .add_systems(FluidSubstep, project.in_set(FluidSubstepSystems::Project))
-    .add_systems(FluidSubstep, couple.in_set(FluidSubstepSystems::Couple))
-    .add_systems(
-        FluidSubstep,
-        to_particles.in_set(FluidSubstepSystems::ToParticles),
-    );
+    app.init_resource::<StepTeam>()
+        .add_systems(
+            FixedUpdate,
+            (start_step, cull_non_finite, prepare_params, start_clock)
+                .chain()
+                .in_set(FluidSystems::Prepare),
+        )
+        .add_systems(FluidSubstep, plan_substep.in_set(FluidSubstepSystems::Plan))
+        .add_systems(
+            FluidSubstep,
+            cull_non_finite.in_set(FluidSubstepSystems::Cull),
+        )
+        .add_systems(FixedUpdate, run_substeps.in_set(FluidSystems::Step))
+        .add_systems(
+            FluidSubstep,
+            integrate.in_set(FluidSubstepSystems::Integrate),
+        )
+        .add_systems(FluidSubstep, sort.in_set(FluidSubstepSystems::Sort))
+        .add_systems(FluidSubstep, separate.in_set(FluidSubstepSystems::Separate))
+        .add_systems(FluidSubstep, collide.in_set(FluidSubstepSystems::Collide))
+        .add_systems(FluidSubstep, to_grid.in_set(FluidSubstepSystems::ToGrid))
+        .add_systems(FluidSubstep, density.in_set(FluidSubstepSystems::Density))
+        .add_systems(FluidSubstep, project.in_set(FluidSubstepSystems::Project))
+        .add_systems(FluidSubstep, couple.in_set(FluidSubstepSystems::Couple))
+        .add_systems(
+            FluidSubstep,
+            to_particles.in_set(FluidSubstepSystems::ToParticles),
+        );
 }
 
 /// The clamped solver parameters of this step, gravity tilt included.
@@ -144,9 +145,10 @@ fn cull_non_finite(
     mut particles: ParamSet<(ParticleQuery, ParticleEntities)>,
     mut plan: ResMut<SubstepPlan>,
     mut messages: ResMut<FluidMessages>,
+    team: Res<StepTeam>,
 ) {
     let found = particle_slices(&mut particles.p0(), |p, v, _| {
-        step::count_non_finite(p, v, &TaskPoolExecutor)
+        step::count_non_finite(p, v, team.get())
     });
     if found == 0 {
         return;
@@ -193,19 +195,12 @@ fn plan_substep(
     grid: Res<FluidGrid>,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
     let remaining = plan.clock.remaining;
     let want = particle_slices(&mut particles, |pos, v, _| {
-        step::plan_substeps(
-            &grid.0,
-            pos,
-            v,
-            &solids,
-            &active.0,
-            remaining,
-            &TaskPoolExecutor,
-        )
+        step::plan_substeps(&grid.0, pos, v, &solids, &active.0, remaining, team.get())
     });
     plan.current = plan.clock.start(want, active.0.max_substeps);
 }
@@ -214,6 +209,31 @@ fn plan_substep(
 fn run_substeps(world: &mut World) {
     while !world.resource::<SubstepPlan>().clock.done() {
         world.run_schedule(FluidSubstep);
+    }
+}
+
+/// The executor of the step's stages: a [`Team`] as large as the compute pool but no larger
+/// than [`CHUNKS`], made at its first use (after the pool is configured).
+///
+/// A stage posts a dozen batches a sub-step, and the pressure solve dozens of kernels of
+/// 10–50 µs. Bevy's task pool wakes sleeping threads for each scope, which costs about as much
+/// as a short kernel: on the 16-core device a pass over the particles (`integrate`) took
+/// 0.16 ms on one thread and 0.45 ms on sixteen. The team's helpers spin between batches
+/// instead, and are sent to sleep once the step is measured ([`Team::rest`]), so that
+/// rendering and the rest of the frame have the cores. The jobs are cut the same way for any
+/// executor, so the results are the same bits.
+///
+/// No stage cuts its work into more than [`CHUNKS`] jobs at once, so helpers beyond that only
+/// spin and contend: on the 16-core device a team of sixteen took 12.4 ms a step at res 200
+/// where eight took 11.4 (the solve 6.5 against 5.9 ms).
+#[derive(Resource, Default)]
+pub struct StepTeam(std::sync::OnceLock<Team>);
+
+impl StepTeam {
+    /// The team, made on first use.
+    pub fn get(&self) -> &Team {
+        self.0
+            .get_or_init(|| Team::new(TaskPoolExecutor.threads().min(CHUNKS)))
     }
 }
 
@@ -248,20 +268,13 @@ fn integrate(
     mut obstacles: Query<&mut ObstacleBody>,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     let t = Instant::now();
     let mut solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
     let dt = plan.current.dt;
     particle_slices(&mut particles, |p, v, _| {
-        step::integrate(
-            &mut grid.0,
-            p,
-            v,
-            &mut solids,
-            &active.0,
-            dt,
-            &TaskPoolExecutor,
-        )
+        step::integrate(&mut grid.0, p, v, &mut solids, &active.0, dt, team.get())
     });
     for (mut body, moved) in obstacles.iter_mut().zip(solids) {
         body.0 = moved;
@@ -274,13 +287,14 @@ fn sort(
     mut particles: ParticleQuery,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     if !step::sorts_in_substep(&active.0, &plan.current) {
         return;
     }
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
-        step::sort(&mut grid.0, p, v, a, &active.0, &TaskPoolExecutor)
+        step::sort(&mut grid.0, p, v, a, &active.0, team.get())
     });
     plan.times.sort += elapsed_ms(t);
 }
@@ -290,6 +304,7 @@ fn separate(
     mut particles: ParticleQuery,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     let passes = plan.current.separation_passes(&active.0);
     if passes == 0 {
@@ -297,7 +312,7 @@ fn separate(
     }
     let t = Instant::now();
     particle_slices(&mut particles, |p, _, _| {
-        step::separate(&mut grid.0, p, &active.0, passes, &TaskPoolExecutor)
+        step::separate(&mut grid.0, p, &active.0, passes, team.get())
     });
     plan.times.separate += elapsed_ms(t);
 }
@@ -308,12 +323,13 @@ fn collide(
     obstacles: Query<&ObstacleBody>,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     let t = Instant::now();
     let solids: Vec<sim::Obstacle> = obstacles.iter().map(|o| o.0).collect();
     let dt = plan.current.dt;
     let leaks = particle_slices(&mut particles, |p, v, _| {
-        step::collide(&mut grid.0, p, v, &solids, &active.0, dt, &TaskPoolExecutor)
+        step::collide(&mut grid.0, p, v, &solids, &active.0, dt, team.get())
     });
     plan.leaks += leaks;
     plan.times.collide += elapsed_ms(t);
@@ -324,10 +340,11 @@ fn to_grid(
     mut particles: ParticleQuery,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
-        step::to_grid(&mut grid.0, p, v, a, &active.0, &TaskPoolExecutor)
+        step::to_grid(&mut grid.0, p, v, a, &active.0, team.get())
     });
     plan.times.to_grid += elapsed_ms(t);
 }
@@ -336,34 +353,25 @@ fn density(
     mut grid: ResMut<FluidGrid>,
     mut particles: ParticleQuery,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, _, _| {
-        step::update_density(&mut grid.0, p, &TaskPoolExecutor)
+        step::update_density(&mut grid.0, p, team.get())
     });
     plan.times.density += elapsed_ms(t);
-}
-
-/// The pressure solve's executor: a [`Team`] as large as the compute pool, whose helpers spin
-/// between the solve's short kernels instead of sleeping as the pool's threads do.
-struct SolveTeam(Team);
-
-impl Default for SolveTeam {
-    fn default() -> Self {
-        Self(Team::new(TaskPoolExecutor.threads()))
-    }
 }
 
 fn project(
     mut grid: ResMut<FluidGrid>,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
-    team: Local<SolveTeam>,
+    team: Res<StepTeam>,
 ) {
     let t = Instant::now();
     // Only the last sub-step's divergence reaches the diagnostics.
     let last = plan.clock.left == 0;
-    let stats = step::project(&mut grid.0, &active.0, plan.current.dt, last, &team.0);
+    let stats = step::project(&mut grid.0, &active.0, plan.current.dt, last, team.get());
     plan.iterations += stats.iterations;
     plan.last = stats;
     plan.times.project += elapsed_ms(t);
@@ -392,10 +400,26 @@ fn to_particles(
     mut particles: ParticleQuery,
     active: Res<ActiveParams>,
     mut plan: ResMut<SubstepPlan>,
+    team: Res<StepTeam>,
 ) {
     let t = Instant::now();
     particle_slices(&mut particles, |p, v, a| {
-        step::to_particles(&mut grid.0, p, v, a, &active.0, &TaskPoolExecutor)
+        step::to_particles(&mut grid.0, p, v, a, &active.0, team.get())
     });
     plan.times.to_particles += elapsed_ms(t);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_step_team_is_the_compute_pool_but_never_more_threads_than_a_stage_has_jobs() {
+        let pool = TaskPoolExecutor.threads();
+        let team = StepTeam::default();
+        assert_eq!(team.get().threads(), pool.min(CHUNKS), "pool of {pool}");
+        assert!(team.get().threads() >= 1);
+        // Made once: the same team serves every stage.
+        assert!(std::ptr::eq(team.get(), team.get()));
+    }
 }

@@ -7,7 +7,10 @@
 //! the kernel, so the solve ran on one core. A [`Team`]'s helpers instead spin on an epoch counter
 //! for a short while after each batch ([`SPIN`]), so a batch posted meanwhile starts on every
 //! core within a cache-line transfer; only after a longer pause do they sleep on a condition
-//! variable, so an idle sandbox does not burn its cores.
+//! variable, so an idle sandbox does not burn its cores. The caller can also send them to sleep
+//! at once ([`Team::rest`]) when its last batch for a while is done: after the solve, the
+//! particle stages run on the task pool's threads, and on a two-core machine a spinning helper
+//! takes a core from them.
 //!
 //! The cut of a stage into jobs never depends on who runs them (see [`crate::sim::parallel`]),
 //! so a team gives the same bits as [`crate::sim::parallel::Serial`]. Each thread first claims
@@ -61,6 +64,8 @@ struct Shared {
     len: AtomicUsize,
     /// The calling thread and the helpers.
     threads: usize,
+    /// How long a helper spins after a batch before it sleeps ([`SPIN`] outside tests).
+    spin: Duration,
     /// Jobs not yet finished; the caller returns when it reaches zero.
     pending: AtomicUsize,
     /// Counts the batches posted, so that a spinning helper sees a new one.
@@ -70,6 +75,8 @@ struct Shared {
     /// Guards the sleep, so that a wake-up between a helper's last look and its wait is not lost.
     sleep: Mutex<()>,
     wake: Condvar,
+    /// Set by [`Team::rest`]: spinning helpers go to sleep at once instead of after [`SPIN`].
+    resting: AtomicBool,
     /// Set when the team is dropped.
     quit: AtomicBool,
     /// The first panic a helper caught in a job, raised again on the caller's thread.
@@ -132,13 +139,17 @@ impl Shared {
                     seen = now;
                     break;
                 }
+                if self.resting.load(Ordering::Relaxed) {
+                    seen = self.sleep_until_after(seen);
+                    break;
+                }
                 std::hint::spin_loop();
                 spins = spins.wrapping_add(1);
                 // Every 64 spins (about a microsecond) the clock is read, and the core is
                 // offered to any thread waiting for it (the caller itself, where the scheduler
                 // put both on one core).
                 if spins.is_multiple_of(64) {
-                    if since.elapsed() >= SPIN {
+                    if since.elapsed() >= self.spin {
                         seen = self.sleep_until_after(seen);
                         break;
                     }
@@ -203,9 +214,15 @@ impl Team {
     /// A team of `threads` (at least one: the caller); helpers that cannot be spawned are left
     /// out, which only makes the team smaller.
     pub fn new(threads: usize) -> Self {
+        Self::spinning_for(threads, SPIN)
+    }
+
+    /// [`Team::new`] with helpers that spin for `spin` after each batch.
+    fn spinning_for(threads: usize, spin: Duration) -> Self {
         let shared = Arc::new(Shared {
             slots: (0..MAX_JOBS).map(|_| Slot::default()).collect(),
             threads: threads.max(1),
+            spin,
             ..Shared::default()
         });
         let helpers = (1..threads.max(1))
@@ -247,6 +264,7 @@ impl Team {
             slot.open.store(epoch, Ordering::Release);
         }
         shared.len.store(n, Ordering::Release);
+        shared.resting.store(false, Ordering::Relaxed);
         shared.announce();
         // The caller helps (a panic in its jobs is caught like a helper's), then waits for the
         // jobs the helpers claimed.
@@ -264,6 +282,16 @@ impl Team {
         if let Some(payload) = caught {
             resume_unwind(payload);
         }
+    }
+}
+
+impl Team {
+    /// Sends the helpers to sleep now rather than after [`SPIN`]: the caller has no batch coming
+    /// soon, and other threads want the cores (after the pressure solve, the particle stages run
+    /// on the task pool, which on a two-core machine shares its cores with the helpers). The
+    /// next batch wakes them, at the cost of one wake-up.
+    pub fn rest(&self) {
+        self.shared.resting.store(true, Ordering::Relaxed);
     }
 }
 
@@ -394,6 +422,58 @@ mod tests {
             team.run(vec![Box::new(|| meet(&a, &b)), Box::new(|| meet(&b, &a))]);
             assert_eq!(met.load(Ordering::SeqCst), 2, "the helper never joined in");
         }
+    }
+
+    /// Waits up to `limit` for `want` helpers to sleep; returns how many do.
+    fn sleepers_within(team: &Team, want: usize, limit: Duration) -> usize {
+        let t = Instant::now();
+        loop {
+            let now = team.shared.sleepers.load(Ordering::SeqCst);
+            if now == want || t.elapsed() >= limit {
+                return now;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    #[test]
+    fn resting_helpers_sleep_at_once_and_wake_for_the_next_batch() {
+        // Helpers that would spin for a minute after each batch.
+        let team = Team::spinning_for(3, Duration::from_secs(60));
+        for round in 0..3 {
+            assert_eq!(batch(&team, 5), vec![1, 2, 3, 4, 5]);
+            // Without a rest they keep spinning (so the check below can fail).
+            std::thread::sleep(Duration::from_millis(50));
+            assert_eq!(
+                team.shared.sleepers.load(Ordering::SeqCst),
+                0,
+                "round {round}"
+            );
+            team.rest();
+            let asleep = sleepers_within(&team, 2, Duration::from_secs(10));
+            assert_eq!(asleep, 2, "round {round}: resting helpers still spin");
+        }
+        // And both wake for a batch that needs every thread at once.
+        let started = AtomicUsize::new(0);
+        let all_three = |_: usize| {
+            started.fetch_add(1, Ordering::SeqCst);
+            let t = Instant::now();
+            while started.load(Ordering::SeqCst) < 3 && t.elapsed() < Duration::from_secs(10) {
+                std::hint::spin_loop();
+            }
+            started.load(Ordering::SeqCst) >= 3
+        };
+        let met: Vec<AtomicBool> = (0..3).map(|_| AtomicBool::new(false)).collect();
+        let jobs: Vec<Job> = met
+            .iter()
+            .enumerate()
+            .map(|(k, m)| Box::new(move || m.store(all_three(k), Ordering::SeqCst)) as Job)
+            .collect();
+        team.run(jobs);
+        assert!(
+            met.iter().all(|m| m.load(Ordering::SeqCst)),
+            "a rested helper never woke"
+        );
     }
 
     #[test]
