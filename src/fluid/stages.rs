@@ -223,8 +223,9 @@ fn run_substeps(world: &mut World) {
 /// rendering and the rest of the frame have the cores. The jobs are cut the same way for any
 /// executor, so the results are the same bits.
 ///
-/// No stage cuts its work into more than [`CHUNKS`] jobs at once, so helpers beyond that only
-/// spin and contend: on the 16-core device a team of sixteen took 12.4 ms a step at res 200
+/// The stages cut their work into [`CHUNKS`] jobs (the splat's merge and the grid packing
+/// before the gather into twice as many short ones), so helpers beyond that mostly spin and
+/// contend: on the 16-core device a team of sixteen took 12.4 ms a step at res 200
 /// where eight took 11.4 (the solve 6.5 against 5.9 ms).
 #[derive(Resource, Default)]
 pub struct StepTeam(std::sync::OnceLock<Team>);
