@@ -15,8 +15,14 @@
 //! multiply-adds, so the result is the same to the bit (a test compares both). In a perf
 //! profile at res 200 the cell-by-cell loop took about 7 ns a fluid cell, most of it branches on
 //! the neighbours' types; the runs take about 2.
+//!
+//! Each cell's row is its own, so the grid can be cut into stretches that hold equal shares of
+//! the fluid cells and each assembled (and cleared before) on its own thread: the projection
+//! does so on the step's team from 8,192 fluid cells, the same bits as one stretch.
 
-use super::{PressureSystem, drift_for, surface_fraction_of, surface_reference};
+#[cfg(test)]
+use super::PressureSystem;
+use super::{drift_for, surface_fraction_of, surface_reference};
 use crate::sim::CellType;
 use crate::sim::cpu::avx2_twins;
 
@@ -51,21 +57,49 @@ fn runs(cells: &[u32]) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
 /// (none on the grid's border; index order gives the longest runs, any order is correct) into
 /// `system`, whose vectors must be zero there. A cell walled in on every side keeps zeros (no
 /// equation).
+#[cfg(test)]
 pub(super) fn assemble(
     system: &mut PressureSystem,
     fields: &Fields,
     fluid_cells: &[u32],
     sub_cell: bool,
 ) {
+    let rows = Rows {
+        diag: &mut system.diag,
+        inv_diag: &mut system.inv_diag,
+        rhs: &mut system.rhs,
+        base: 0,
+    };
+    assemble_into(rows, fields, fluid_cells, sub_cell);
+}
+
+/// A stretch of the system's vectors: grid cells `base..base + diag.len()`.
+pub(super) struct Rows<'a> {
+    pub diag: &'a mut [f32],
+    pub inv_diag: &'a mut [f32],
+    pub rhs: &'a mut [f32],
+    pub base: usize,
+}
+
+/// [`assemble`] into a stretch of the system that holds every cell of `fluid_cells`, so that
+/// stretches that do not overlap are assembled at once (each cell's row is its own).
+pub(super) fn assemble_into(rows: Rows, fields: &Fields, fluid_cells: &[u32], sub_cell: bool) {
     // With no rest density the surface fraction is 1, whose weight `1/1` the cell-centre
     // surface gives too.
     let sub_cell = sub_cell && fields.rest_density > 0.0;
+    let Rows {
+        diag,
+        inv_diag,
+        rhs,
+        base,
+    } = rows;
     for run in runs(fluid_cells) {
         let lo = run.start;
+        let at = run.start - base..run.end - base;
         let out = (
-            &mut system.diag[run.clone()],
-            &mut system.inv_diag[run.clone()],
-            &mut system.rhs[run],
+            &mut diag[at.clone()],
+            &mut inv_diag[at.clone()],
+            &mut rhs[at],
         );
         if sub_cell {
             assemble_sub_cell(out.0, out.1, out.2, fields, lo);

@@ -19,7 +19,9 @@ pub mod multigrid;
 pub mod pcg;
 pub mod sor;
 
-use super::parallel::{Executor, Job, SharedMut, chunk_bounds, split_from};
+use super::parallel::{
+    CHUNKS, Executor, Job, SharedMut, chunk_bounds, split_at_bounds, split_from,
+};
 use super::{CellType, FluidParams, MacGrid, PressureSolver};
 
 /// The Poisson system of one projection, stored per cell (zero outside the fluid).
@@ -129,9 +131,9 @@ pub fn project(
     let nx = grid.nx;
     let system = &mut workspace.system;
     system.nx = nx;
-    // Zero outside the fluid: the solvers sweep whole stretches of cells and rely on it.
+    // Zero outside the fluid (the solvers sweep whole stretches of cells and rely on it): each
+    // piece below clears its own stretch.
     for v in [&mut system.diag, &mut system.inv_diag, &mut system.rhs] {
-        v.clear();
         v.resize(n, 0.0);
     }
     system.red.clear();
@@ -141,12 +143,6 @@ pub fn project(
     } else {
         0.0
     };
-
-    // Pressure is zero outside the fluid; inside it keeps last step's value as a warm start.
-    // Written as a select on every cell, so that the loop runs in vector registers.
-    for (p, &t) in grid.pressure.iter_mut().zip(&grid.cell_type) {
-        *p = if t == CellType::Fluid { *p } else { 0.0 };
-    }
     let sub_cell = params.sub_cell_surface;
     let fields = assembly::Fields {
         types: &grid.cell_type,
@@ -157,7 +153,59 @@ pub fn project(
         rest_density: grid.rest_density,
         drift,
     };
-    assembly::assemble(system, &fields, &grid.fluid_cells, sub_cell);
+    // The grid in pieces that each hold a share of the fluid cells: piece `k` runs from its
+    // first fluid cell to the next piece's (the first from cell 0, the last to the end).
+    let cells = &grid.fluid_cells[..];
+    let m = cells.len();
+    let pieces = if m < split_from(exec, usize::MAX, ASSEMBLY_PARALLEL_FLUID) {
+        1
+    } else {
+        CHUNKS
+    };
+    let mut bounds = [n; CHUNKS + 1];
+    bounds[0] = 0;
+    for (k, b) in bounds.iter_mut().enumerate().take(pieces).skip(1) {
+        *b = cells[k * m / pieces] as usize;
+    }
+    let bounds = &bounds[..=pieces];
+    let fields = &fields;
+    let jobs: Vec<Job> = split_at_bounds(&mut system.diag, bounds)
+        .into_iter()
+        .zip(split_at_bounds(&mut system.inv_diag, bounds))
+        .zip(split_at_bounds(&mut system.rhs, bounds))
+        .zip(split_at_bounds(&mut grid.pressure, bounds))
+        .enumerate()
+        .map(|(k, (((diag, inv_diag), rhs), pressure))| {
+            let base = bounds[k];
+            let mine = &cells[k * m / pieces..(k + 1) * m / pieces];
+            Box::new(move || {
+                for v in [&mut *diag, &mut *inv_diag, &mut *rhs] {
+                    v.fill(0.0);
+                }
+                // Pressure is zero outside the fluid; inside it keeps last step's value as a
+                // warm start. A select on every cell, so that the loop runs in vector registers.
+                let types = &fields.types[base..base + pressure.len()];
+                for (p, &t) in pressure.iter_mut().zip(types) {
+                    *p = if t == CellType::Fluid { *p } else { 0.0 };
+                }
+                let rows = assembly::Rows {
+                    diag: &mut *diag,
+                    inv_diag,
+                    rhs,
+                    base,
+                };
+                assembly::assemble_into(rows, fields, mine, sub_cell);
+                // Walled in on every side: no equation, and no pressure.
+                for &c in mine {
+                    let c = c as usize - base;
+                    if diag[c] == 0.0 {
+                        pressure[c] = 0.0;
+                    }
+                }
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
     // The colour lists serve only SOR's red-black sweeps.
     if params.solver == PressureSolver::Sor {
         for &c in &grid.fluid_cells {
@@ -170,13 +218,6 @@ pub fn project(
             } else {
                 system.black.push(c as u32)
             }
-        }
-    }
-
-    // Walled in on every side: no equation, and no pressure.
-    for &c in &grid.fluid_cells {
-        if system.diag[c as usize] == 0.0 {
-            grid.pressure[c as usize] = 0.0;
         }
     }
 
@@ -295,6 +336,11 @@ fn surface_fraction_of(fluid_density: f32, air_density: f32, reference: f32) -> 
     let theta = if fa > fb { (fa - 0.5) / (fa - fb) } else { 1.0 };
     theta.clamp(MIN_SURFACE_FRACTION, 1.0)
 }
+
+/// Fluid cells from which the assembly (and the clearing before it) is cut into pieces for an
+/// executor whose batches start within a microsecond; a task pool never gets it (about 0.1 ms
+/// a projection at res 200 on one core).
+const ASSEMBLY_PARALLEL_FLUID: usize = 8_192;
 
 /// Fluid cells from which the pressure gradient is cut into chunks for an executor whose
 /// batches start within a microsecond ([`Executor::fine_grained`]); a task pool never gets it
@@ -458,8 +504,9 @@ mod tests {
         grid
     }
 
-    #[test]
-    fn the_pressure_gradient_is_the_same_bits_on_a_team_as_on_one_thread() {
+    /// A wide pool with a ragged surface (more fluid cells than the parallel thresholds), with
+    /// scrambled velocities, densities and pressures.
+    fn ragged_pool() -> MacGrid {
         // A wide pool with a ragged surface (more fluid cells than the parallel threshold).
         let (nx, ny) = (150, 110);
         let mut grid = MacGrid::new(nx, ny, 0.01);
@@ -470,7 +517,6 @@ mod tests {
             })
             .collect();
         super::super::transfer::classify_cells(&mut grid, &positions);
-        assert!(grid.fluid_cells.len() >= GRADIENT_PARALLEL_FLUID);
         grid.rest_density = 4.0;
         for c in 0..grid.len() {
             grid.u[c] = ((c * 7919 % 113) as f32 / 113.0 - 0.5) * 2.0;
@@ -482,6 +528,13 @@ mod tests {
                 0.0
             };
         }
+        grid
+    }
+
+    #[test]
+    fn the_pressure_gradient_is_the_same_bits_on_a_team_as_on_one_thread() {
+        let grid = ragged_pool();
+        assert!(grid.fluid_cells.len() >= GRADIENT_PARALLEL_FLUID);
         let team = crate::sim::team::Team::new(3);
         for sub_cell in [false, true] {
             let mut serial = grid.clone();
@@ -502,6 +555,67 @@ mod tests {
             assert_eq!(grid.cell_type[c - 1], CellType::Fluid);
             let want = grid.u[c] - (grid.pressure[c] - grid.pressure[c - 1]);
             assert_eq!(serial.u[c], want);
+        }
+    }
+
+    #[test]
+    fn a_whole_projection_is_the_same_bits_on_a_team_as_on_one_thread() {
+        let mut grid = ragged_pool();
+        // A fluid cell walled in on all four sides, holding a stale pressure: no equation, and
+        // its pressure must come out zero from whichever piece holds it.
+        let (nx, n) = (grid.nx, grid.len());
+        let walled = 40 + 20 * nx;
+        for c in [walled - 1, walled + 1, walled - nx, walled + nx] {
+            grid.cell_type[c] = CellType::Solid;
+        }
+        grid.pressure[walled] = 0.7;
+        grid.fluid_cells = (0..n as u32)
+            .filter(|&c| grid.cell_type[c as usize] == CellType::Fluid)
+            .collect();
+        assert!(grid.fluid_cells.len() >= ASSEMBLY_PARALLEL_FLUID);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let team = crate::sim::team::Team::new(3);
+        for sub_cell in [false, true] {
+            let params = FluidParams {
+                sub_cell_surface: sub_cell,
+                ..FluidParams::default()
+            };
+            // The team's workspace starts with last step's leftovers in every cell: each piece
+            // must clear its own stretch.
+            let mut stale = PressureWorkspace::default();
+            for v in [
+                &mut stale.system.diag,
+                &mut stale.system.inv_diag,
+                &mut stale.system.rhs,
+            ] {
+                *v = (0..n).map(|c| 1.0 + (c % 5) as f32).collect();
+            }
+            let (mut serial, mut threaded) = (grid.clone(), grid.clone());
+            let mut fresh = PressureWorkspace::default();
+            let a = project(&mut serial, &mut fresh, &params, 1.0 / 60.0, true, &Serial);
+            let b = project(&mut threaded, &mut stale, &params, 1.0 / 60.0, true, &team);
+            assert_eq!(a, b, "stats, sub-cell {sub_cell}");
+            for (name, x, y) in [
+                ("pressure", &serial.pressure, &threaded.pressure),
+                ("u", &serial.u, &threaded.u),
+                ("v", &serial.v, &threaded.v),
+                ("diag", &fresh.system.diag, &stale.system.diag),
+                ("inv_diag", &fresh.system.inv_diag, &stale.system.inv_diag),
+                ("rhs", &fresh.system.rhs, &stale.system.rhs),
+            ] {
+                assert!(bits(x) == bits(y), "{name} differs, sub-cell {sub_cell}");
+            }
+            assert_eq!(
+                threaded.pressure[walled], 0.0,
+                "the walled-in cell kept a pressure"
+            );
+            assert_eq!(stale.system.diag[walled], 0.0);
+            // Outside the fluid the system is zero, whatever was there before.
+            let air = (0..n)
+                .find(|&c| grid.cell_type[c] == CellType::Air)
+                .unwrap();
+            assert_eq!(stale.system.rhs[air], 0.0);
+            assert!(a.iterations > 0, "the solve did nothing");
         }
     }
 
