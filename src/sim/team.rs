@@ -8,9 +8,8 @@
 //! for a short while after each batch ([`SPIN`]), so a batch posted meanwhile starts on every
 //! core within a cache-line transfer; only after a longer pause do they sleep on a condition
 //! variable, so an idle sandbox does not burn its cores. The caller can also send them to sleep
-//! at once ([`Team::rest`]) when its last batch for a while is done: after the solve, the
-//! particle stages run on the task pool's threads, and on a two-core machine a spinning helper
-//! takes a core from them.
+//! at once ([`Team::rest`]) when its last batch for a while is done: the sandbox does so once
+//! each fixed step is measured, so that the helpers do not spin into the frame's drawing.
 //!
 //! The cut of a stage into jobs never depends on who runs them (see [`crate::sim::parallel`]),
 //! so a team gives the same bits as [`crate::sim::parallel::Serial`]. Each thread first claims
@@ -241,6 +240,13 @@ impl Team {
         }
     }
 
+    /// Sends the helpers to sleep now rather than after [`SPIN`]: the caller has no batch coming
+    /// soon, and other threads want the cores (after a fixed step, the frame's drawing). The
+    /// next batch wakes them, at the cost of one wake-up.
+    pub fn rest(&self) {
+        self.shared.resting.store(true, Ordering::Relaxed);
+    }
+
     /// Posts up to [`MAX_JOBS`] jobs as one batch, helps run them, and returns when all have
     /// finished. The caller holds `running`.
     fn post<'a>(&self, jobs: Vec<Job<'a>>) {
@@ -282,16 +288,6 @@ impl Team {
         if let Some(payload) = caught {
             resume_unwind(payload);
         }
-    }
-}
-
-impl Team {
-    /// Sends the helpers to sleep now rather than after [`SPIN`]: the caller has no batch coming
-    /// soon, and other threads want the cores (after the pressure solve, the particle stages run
-    /// on the task pool, which on a two-core machine shares its cores with the helpers). The
-    /// next batch wakes them, at the cost of one wake-up.
-    pub fn rest(&self) {
-        self.shared.resting.store(true, Ordering::Relaxed);
     }
 }
 
@@ -455,7 +451,7 @@ mod tests {
         }
         // And both wake for a batch that needs every thread at once.
         let started = AtomicUsize::new(0);
-        let all_three = |_: usize| {
+        let all_three = || {
             started.fetch_add(1, Ordering::SeqCst);
             let t = Instant::now();
             while started.load(Ordering::SeqCst) < 3 && t.elapsed() < Duration::from_secs(10) {
@@ -466,8 +462,7 @@ mod tests {
         let met: Vec<AtomicBool> = (0..3).map(|_| AtomicBool::new(false)).collect();
         let jobs: Vec<Job> = met
             .iter()
-            .enumerate()
-            .map(|(k, m)| Box::new(move || m.store(all_three(k), Ordering::SeqCst)) as Job)
+            .map(|m| Box::new(move || m.store(all_three(), Ordering::SeqCst)) as Job)
             .collect();
         team.run(jobs);
         assert!(

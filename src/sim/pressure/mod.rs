@@ -162,10 +162,12 @@ pub fn project(
     } else {
         CHUNKS
     };
+    // Piece `k`'s fluid cells are `cells[share(k)..share(k + 1)]`.
+    let share = |k: usize| k * m / pieces;
     let mut bounds = [n; CHUNKS + 1];
     bounds[0] = 0;
     for (k, b) in bounds.iter_mut().enumerate().take(pieces).skip(1) {
-        *b = cells[k * m / pieces] as usize;
+        *b = cells[share(k)] as usize;
     }
     let bounds = &bounds[..=pieces];
     let fields = &fields;
@@ -177,7 +179,7 @@ pub fn project(
         .enumerate()
         .map(|(k, (((diag, inv_diag), rhs), pressure))| {
             let base = bounds[k];
-            let mine = &cells[k * m / pieces..(k + 1) * m / pieces];
+            let mine = &cells[share(k)..share(k + 1)];
             Box::new(move || {
                 for v in [&mut *diag, &mut *inv_diag, &mut *rhs] {
                     v.fill(0.0);
@@ -296,11 +298,17 @@ pub fn surface_fraction(grid: &MacGrid, c: usize, n: usize) -> f32 {
     if grid.rest_density <= 0.0 {
         return 1.0;
     }
+    surface_fraction_in(&grid.cell_type, &grid.density, grid.rest_density, c, n)
+}
+
+/// [`surface_fraction`] from the cell types and densities, with a positive rest density.
+#[inline(always)]
+fn surface_fraction_in(types: &[CellType], density: &[f32], rest: f32, c: usize, n: usize) -> f32 {
     // The cell on the far side of `c` from `n`; fluid cells lie inside the solid ring, so it
     // is on the grid.
     let o = 2 * c - n;
-    let reference = surface_reference(grid.cell_type[o], grid.density[o], grid.rest_density);
-    surface_fraction_of(grid.density[c], grid.density[n], reference)
+    let reference = surface_reference(types[o], density[o], rest);
+    surface_fraction_of(density[c], density[n], reference)
 }
 
 /// Smallest and largest [`surface_reference`], as shares of the rest density.
@@ -366,10 +374,7 @@ fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool, exec: &impl Execu
     assert!(pressure.len() == n && density.len() == n && n_u >= n && n_v >= n);
     let to_air = |c: usize, a: usize, p: f32| {
         if ghost {
-            // The far side of `c` from `a` (in bounds, as every neighbour of a fluid cell).
-            let o = 2 * c - a;
-            let reference = surface_reference(t[o], density[o], rest);
-            p / surface_fraction_of(density[c], density[a], reference)
+            p / surface_fraction_in(t, density, rest, c, a)
         } else {
             p
         }
@@ -507,7 +512,6 @@ mod tests {
     /// A wide pool with a ragged surface (more fluid cells than the parallel thresholds), with
     /// scrambled velocities, densities and pressures.
     fn ragged_pool() -> MacGrid {
-        // A wide pool with a ragged surface (more fluid cells than the parallel threshold).
         let (nx, ny) = (150, 110);
         let mut grid = MacGrid::new(nx, ny, 0.01);
         let positions: Vec<Vec2> = (1..nx - 1)
