@@ -226,14 +226,37 @@ impl ParticleHash {
                     .map(|c| c.start - range.start..c.end - range.start)
                     .collect();
                 Box::new(move || {
+                    // The range cut where a part's cells begin or end, so that within a
+                    // segment the same parts count and no cell tests which ones do.
+                    let mut cuts: Vec<usize> = own.iter().flat_map(|o| [o.start, o.end]).collect();
+                    cuts.extend([0, starts.len()]);
+                    cuts.sort_unstable();
+                    cuts.dedup();
                     let mut running = base;
-                    for (c, start) in starts.iter_mut().enumerate() {
-                        *start = running;
-                        for (row, own) in rows.iter_mut().zip(&own) {
-                            if own.contains(&c) {
-                                let count = row[c];
-                                row[c] = running;
-                                running += count;
+                    for w in cuts.windows(2) {
+                        let (a, b) = (w[0], w[1]);
+                        let mut active: Vec<&mut [u32]> = rows
+                            .iter_mut()
+                            .zip(&own)
+                            .filter(|(_, o)| o.start <= a && a < o.end)
+                            .map(|(row, _)| &mut row[a..b])
+                            .collect();
+                        let starts = &mut starts[a..b];
+                        match &mut active[..] {
+                            [] => starts.fill(running),
+                            [row] => {
+                                for (start, slot) in starts.iter_mut().zip(row.iter_mut()) {
+                                    *start = running;
+                                    (*slot, running) = (running, running + *slot);
+                                }
+                            }
+                            rows => {
+                                for (c, start) in starts.iter_mut().enumerate() {
+                                    *start = running;
+                                    for row in rows.iter_mut() {
+                                        (row[c], running) = (running, running + row[c]);
+                                    }
+                                }
                             }
                         }
                     }
