@@ -288,7 +288,7 @@ pub fn solve_pcg(
     match preconditioner {
         Preconditioner::Mic0 => build_preconditioner(system, fluid_cells, precon),
         Preconditioner::Multigrid => {
-            multigrid.build(system, shape.cell_type, fluid_cells, shape.ny)
+            multigrid.build_on(system, shape.cell_type, fluid_cells, shape.ny, exec)
         }
     }
     let precon = &*precon;

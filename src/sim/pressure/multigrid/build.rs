@@ -5,9 +5,10 @@
 //! passes are selects that vectorise, compiled twice and picked at run time like the smoother
 //! (`avx2_twins!`), and the fluid lists are built by branch-free compaction.
 
-use super::{AIR, COARSEST_CELLS, FLUID, Level, Multigrid, SOLID, transfers};
+use super::{AIR, COARSEST_CELLS, FLUID, Level, Multigrid, PIECES, SOLID, transfers};
 use crate::sim::CellType;
 use crate::sim::cpu::avx2_twins;
+use crate::sim::parallel::{Executor, Job, split_at_bounds, split_from};
 use crate::sim::pressure::PressureSystem;
 
 impl Level {
@@ -32,74 +33,120 @@ impl Level {
     /// re-discretisation. Its stencil is the system's at the fluid cells, written in one pass over
     /// the grid with the cell kinds; its fluid cells are `fluid_cells` with an equation
     /// (`diag > 0`), in row order, found without scanning the grid.
+    ///
+    /// From [`BUILD_PARALLEL_FLUID`] fluid cells on a fine-grained executor the rows are cut
+    /// into [`PIECES`] bands holding equal shares of the fluid, each built alone into its own
+    /// list, and the lists joined in order: the same level as one band gives.
     fn build_fine(
         &mut self,
         system: &PressureSystem,
         cell_type: &[CellType],
         fluid_cells: &[u32],
         ny: usize,
+        lists: &mut Vec<Vec<u32>>,
+        exec: &impl Executor,
     ) {
         let nx = system.nx;
         let n = nx * ny;
         self.nx = nx;
         self.ny = ny;
         assert!(cell_type.len() == n && system.diag.len() == n && system.inv_diag.len() == n);
-        // Every cell of `kind`, `diag` and `inv_diag` is written below; `x` must be zero outside
-        // the fluid, `b` and `r` are written before they are read.
-        self.kind.resize(n, SOLID);
-        self.x.clear();
-        self.x.resize(n, 0.0);
-        for v in [&mut self.b, &mut self.r] {
-            v.resize(n, 0.0);
-        }
-        // The stencil is kept at the fluid cells only, whatever the system holds elsewhere.
-        self.diag.resize(n, 0.0);
-        self.inv_diag.resize(n, 0.0);
-        fine_stencil(
-            &mut self.kind,
+        // Every cell of `kind`, `diag`, `inv_diag` and `x` is written below (`x` is zero outside
+        // the fluid); `b` and `r` are written before they are read.
+        for v in [
+            &mut self.x,
+            &mut self.b,
+            &mut self.r,
             &mut self.diag,
             &mut self.inv_diag,
-            cell_type,
-            &system.diag,
-            &system.inv_diag,
-        );
-        self.cells.clear();
-        self.cells.reserve(fluid_cells.len());
+        ] {
+            v.resize(n, 0.0);
+        }
+        self.kind.resize(n, SOLID);
         self.spans.clear();
         self.spans.resize(ny, [0, 0]);
-        // The current row and its span so far, kept in registers and stored when the row ends.
-        let (mut row, mut row_start, mut row_end) = (0, 0, nx);
-        let (mut lo, mut hi) = (0u32, 0u32);
-        for &c in fluid_cells {
-            let c = c as usize;
-            if c >= n || self.kind[c] != FLUID {
-                continue;
-            }
-            if c >= row_end {
-                self.spans[row] = [lo, hi];
-                row = c / nx;
-                row_start = row * nx;
-                row_end = row_start + nx;
-                (lo, hi) = (0, 0);
-            }
-            // In index order, as the grid collects them (a cell behind the current row would
-            // otherwise be lost).
-            assert!(c >= row_start, "fluid cells out of index order at {c}");
-            let (i, j) = (c - row_start, row);
-            // The level's ring stays solid (stencils need no bounds checks).
-            if i == 0 || j == 0 || i + 1 >= nx || j + 1 >= ny {
-                self.kind[c] = SOLID;
-                self.diag[c] = 0.0;
-                self.inv_diag[c] = 0.0;
-                continue;
-            }
-            self.cells.push(c as u32);
-            if lo == hi {
-                lo = i as u32;
-            }
-            hi = i as u32 + 1;
+        let m = fluid_cells.len();
+        let bands = if m < split_from(exec, usize::MAX, BUILD_PARALLEL_FLUID) {
+            1
+        } else {
+            PIECES
+        };
+        // Band `k` holds rows `rows[k]..rows[k + 1]`, from the row of its share's first cell.
+        let mut rows = [ny; PIECES + 1];
+        rows[0] = 0;
+        for (k, r) in rows.iter_mut().enumerate().take(bands).skip(1) {
+            *r = (fluid_cells[k * m / bands] as usize / nx).min(ny);
         }
-        self.spans[row] = [lo, hi];
+        let rows = &rows[..=bands];
+        let cuts: Vec<usize> = rows.iter().map(|&r| r * nx).collect();
+        let fluid: Vec<&[u32]> = cuts
+            .windows(2)
+            .map(|w| {
+                let (lo, hi) = (
+                    fluid_cells.partition_point(|&c| (c as usize) < w[0]),
+                    fluid_cells.partition_point(|&c| (c as usize) < w[1]),
+                );
+                &fluid_cells[lo..hi]
+            })
+            .collect();
+        if bands == 1 {
+            self.cells.clear();
+            self.cells.reserve(m);
+            let band = FineBand {
+                first_row: 0,
+                kind: &mut self.kind,
+                diag: &mut self.diag,
+                inv_diag: &mut self.inv_diag,
+                x: &mut self.x,
+                cell_type,
+                system_diag: &system.diag,
+                system_inv: &system.inv_diag,
+                fluid: fluid_cells,
+                spans: &mut self.spans,
+                cells: &mut self.cells,
+            };
+            band.build(nx, ny);
+        } else {
+            lists.resize_with(bands, Vec::new);
+            let row_cuts: Vec<usize> = rows.to_vec();
+            let jobs: Vec<Job> = split_at_bounds(&mut self.kind, &cuts)
+                .into_iter()
+                .zip(split_at_bounds(&mut self.diag, &cuts))
+                .zip(split_at_bounds(&mut self.inv_diag, &cuts))
+                .zip(split_at_bounds(&mut self.x, &cuts))
+                .zip(split_at_bounds(&mut self.spans, &row_cuts))
+                .zip(lists.iter_mut())
+                .zip(fluid)
+                .enumerate()
+                .map(
+                    |(k, ((((((kind, diag), inv_diag), x), spans), cells), fluid))| {
+                        let range = cuts[k]..cuts[k + 1];
+                        let band = FineBand {
+                            first_row: rows[k],
+                            kind,
+                            diag,
+                            inv_diag,
+                            x,
+                            cell_type: &cell_type[range.clone()],
+                            system_diag: &system.diag[range.clone()],
+                            system_inv: &system.inv_diag[range],
+                            fluid,
+                            spans,
+                            cells,
+                        };
+                        Box::new(move || {
+                            band.cells.clear();
+                            band.build(nx, ny);
+                        }) as Job
+                    },
+                )
+                .collect();
+            exec.run(jobs);
+            self.cells.clear();
+            for list in lists.iter() {
+                self.cells.extend_from_slice(list);
+            }
+        }
         self.span_cells = self.spans.iter().map(|&[lo, hi]| (hi - lo) as usize).sum();
     }
 
@@ -163,6 +210,122 @@ impl Level {
         self.near_solid.resize(n, true);
         for c in nx..n - nx {
             self.near_solid[c] = along[c - nx] | along[c] | along[c + nx];
+        }
+    }
+}
+
+/// Children vote: any air makes the parent air, else any fluid makes it fluid.
+///
+/// Coarse cell `I ≥ 1` covers fine cells `2I − 2` and `2I − 1` (see `parent`); the ring and
+/// cells without children stay solid. Writes the coarse rows from `first_row` that `out` holds
+/// (`cnx` cells a row, `cny` rows in the level).
+fn vote(fine: &Level, out: &mut [u8], cnx: usize, cny: usize, first_row: usize) {
+    // A repeated child (past the fine grid's last row or column) changes no OR.
+    const VOTE: [u8; 8] = {
+        let mut t = [SOLID; 8];
+        let mut v = 0;
+        while v < 8 {
+            t[v] = if v as u8 & AIR != 0 {
+                AIR
+            } else if v as u8 & FLUID != 0 {
+                FLUID
+            } else {
+                SOLID
+            };
+            v += 1;
+        }
+        t
+    };
+    let (fnx, fny) = (fine.nx, fine.ny);
+    for (r, out) in out.chunks_exact_mut(cnx).enumerate() {
+        let cj = first_row + r;
+        if cj == 0 || cj + 1 >= cny {
+            continue;
+        }
+        let (j0, j1) = (2 * cj - 2, (2 * cj - 1).min(fny - 1));
+        if j0 >= fny {
+            break;
+        }
+        let (r0, r1) = (&fine.kind[j0 * fnx..][..fnx], &fine.kind[j1 * fnx..][..fnx]);
+        for (ci, k) in out.iter_mut().enumerate().take(cnx - 1).skip(1) {
+            let (i0, i1) = (2 * ci - 2, (2 * ci - 1).min(fnx - 1));
+            *k = VOTE[((r0[i0] | r0[i1] | r1[i0] | r1[i1]) & 7) as usize];
+        }
+    }
+}
+
+/// Fluid cells from which [`Level::build_fine`] cuts its rows into bands on an executor whose
+/// batches start within a microsecond; a task pool never gets it.
+const BUILD_PARALLEL_FLUID: usize = 8_192;
+
+/// Rows `first_row..` of the finest level, built alone: its cells' kinds, stencil and `x`, the
+/// rows' spans and the band's fluid cells with an equation.
+struct FineBand<'a> {
+    first_row: usize,
+    kind: &'a mut [u8],
+    diag: &'a mut [f32],
+    inv_diag: &'a mut [f32],
+    x: &'a mut [f32],
+    /// The grid's cell types and the system's stencil over the same cells as `kind`.
+    cell_type: &'a [CellType],
+    system_diag: &'a [f32],
+    system_inv: &'a [f32],
+    /// The grid's fluid cells in these rows, in index order (grid indices).
+    fluid: &'a [u32],
+    /// The rows' spans, zero on entry.
+    spans: &'a mut [[u32; 2]],
+    /// Receives the fluid cells with an equation, in order.
+    cells: &'a mut Vec<u32>,
+}
+
+impl FineBand<'_> {
+    fn build(self, nx: usize, ny: usize) {
+        let base = self.first_row * nx;
+        self.x.fill(0.0);
+        // The stencil is kept at the fluid cells only, whatever the system holds elsewhere.
+        fine_stencil(
+            self.kind,
+            self.diag,
+            self.inv_diag,
+            self.cell_type,
+            self.system_diag,
+            self.system_inv,
+        );
+        // The current row and its span so far, kept in registers and stored when the row ends.
+        let mut row = self.first_row;
+        let (mut row_start, mut row_end) = (row * nx, row * nx + nx);
+        let (mut lo, mut hi) = (0u32, 0u32);
+        for &c in self.fluid {
+            let c = c as usize;
+            if c - base >= self.kind.len() || self.kind[c - base] != FLUID {
+                continue;
+            }
+            if c >= row_end {
+                self.spans[row - self.first_row] = [lo, hi];
+                row = c / nx;
+                row_start = row * nx;
+                row_end = row_start + nx;
+                (lo, hi) = (0, 0);
+            }
+            // In index order, as the grid collects them (a cell behind the current row would
+            // otherwise be lost).
+            assert!(c >= row_start, "fluid cells out of index order at {c}");
+            let (i, j) = (c - row_start, row);
+            // The level's ring stays solid (stencils need no bounds checks).
+            if i == 0 || j == 0 || i + 1 >= nx || j + 1 >= ny {
+                self.kind[c - base] = SOLID;
+                self.diag[c - base] = 0.0;
+                self.inv_diag[c - base] = 0.0;
+                continue;
+            }
+            self.cells.push(c as u32);
+            if lo == hi {
+                lo = i as u32;
+            }
+            hi = i as u32 + 1;
+        }
+        if let Some(span) = self.spans.get_mut(row - self.first_row) {
+            *span = [lo, hi];
         }
     }
 }
@@ -244,12 +407,31 @@ impl Multigrid {
     ///
     /// `fluid_cells` are the grid's fluid cells in index order (those with an equation are
     /// the finest level's).
+    #[cfg(test)]
     pub fn build(
         &mut self,
         system: &PressureSystem,
         cell_type: &[CellType],
         fluid_cells: &[u32],
         ny: usize,
+    ) {
+        self.build_on(
+            system,
+            cell_type,
+            fluid_cells,
+            ny,
+            &crate::sim::parallel::Serial,
+        );
+    }
+
+    /// [`build`](Self::build), its finest level on `exec`'s threads (the same levels).
+    pub fn build_on(
+        &mut self,
+        system: &PressureSystem,
+        cell_type: &[CellType],
+        fluid_cells: &[u32],
+        ny: usize,
+        exec: &impl Executor,
     ) {
         assert_eq!(
             system.inv_diag.len(),
@@ -259,7 +441,8 @@ impl Multigrid {
         if self.levels.is_empty() {
             self.levels.push(Level::default());
         }
-        self.levels[0].build_fine(system, cell_type, fluid_cells, ny);
+        self.levels[0].build_fine(system, cell_type, fluid_cells, ny, &mut self.lists, exec);
+        let parallel_from = split_from(exec, usize::MAX, BUILD_PARALLEL_FLUID);
         let mut used = 1;
         loop {
             let (fnx, fny, fluid) = {
@@ -277,39 +460,36 @@ impl Multigrid {
             let (fine, coarse) = (&done[used - 1], &mut rest[0]);
             let fine: &Level = fine;
             coarse.resize(cnx, cny);
-            // Children vote: any air makes the parent air, else any fluid makes it fluid. Coarse
-            // cell `I ≥ 1` covers fine cells `2I − 2` and `2I − 1` (see `parent`); the ring and
-            // cells without children stay solid.
-            // A repeated child (past the fine grid's last row or column) changes no OR.
-            const VOTE: [u8; 8] = {
-                let mut t = [SOLID; 8];
-                let mut v = 0;
-                while v < 8 {
-                    t[v] = if v as u8 & AIR != 0 {
-                        AIR
-                    } else if v as u8 & FLUID != 0 {
-                        FLUID
-                    } else {
-                        SOLID
-                    };
-                    v += 1;
-                }
-                t
+            // The first coarsening reads the whole fine grid: on the executor from
+            // `parallel_from` fine fluid cells, in bands of coarse rows.
+            let (bands, threads) = if fine.cells.len() >= parallel_from {
+                (PIECES, true)
+            } else {
+                (1, false)
             };
-            for cj in 1..cny - 1 {
-                let (j0, j1) = (2 * cj - 2, (2 * cj - 1).min(fny - 1));
-                if j0 >= fny {
-                    break;
-                }
-                let (r0, r1) = (&fine.kind[j0 * fnx..][..fnx], &fine.kind[j1 * fnx..][..fnx]);
-                let out = &mut coarse.kind[cj * cnx..][..cnx];
-                for (ci, k) in out.iter_mut().enumerate().take(cnx - 1).skip(1) {
-                    let (i0, i1) = (2 * ci - 2, (2 * ci - 1).min(fnx - 1));
-                    *k = VOTE[((r0[i0] | r0[i1] | r1[i0] | r1[i1]) & 7) as usize];
-                }
+            let rows: Vec<usize> = (0..=bands).map(|k| k * cny / bands).collect();
+            let cuts: Vec<usize> = rows.iter().map(|&r| r * cnx).collect();
+            let jobs: Vec<Job> = split_at_bounds(&mut coarse.kind, &cuts)
+                .into_iter()
+                .enumerate()
+                .map(|(k, out)| {
+                    let first = rows[k];
+                    Box::new(move || vote(fine, out, cnx, cny, first)) as Job
+                })
+                .collect();
+            if threads {
+                exec.run(jobs);
+            } else {
+                jobs.into_iter().for_each(|job| job());
             }
             coarse.build_stencil();
-            transfers::bends(&mut done[used - 1], coarse);
+            transfers::bends(
+                &mut done[used - 1],
+                coarse,
+                &mut self.bend_lists,
+                parallel_from,
+                exec,
+            );
             used += 1;
         }
         self.used = used;
@@ -320,6 +500,72 @@ impl Multigrid {
 mod tests {
     use super::super::tests_support::{fluid_of, pool};
     use super::*;
+    use crate::sim::team::Team;
+
+    /// Every level's kinds, stencil, `x`, fluid list, spans, bends and solid neighbourhoods.
+    fn levels_of(mg: &Multigrid) -> Vec<String> {
+        mg.levels[..mg.depth()]
+            .iter()
+            .map(|l| {
+                let x: Vec<u32> = l.x.iter().map(|v| v.to_bits()).collect();
+                let d: Vec<u32> = l
+                    .diag
+                    .iter()
+                    .chain(&l.inv_diag)
+                    .map(|v| v.to_bits())
+                    .collect();
+                format!(
+                    "{}x{} {:?} {d:?} {x:?} {:?} {:?} {} {:?} {:?}",
+                    l.nx, l.ny, l.kind, l.cells, l.spans, l.span_cells, l.bends, l.near_solid
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_levels_built_in_bands_on_a_team_are_the_levels_built_whole() {
+        let (nx, ny) = (260, 200);
+        let (mut system, mut types) = pool(nx, ny, 150);
+        // A solid block, a walled-in fluid cell and air pockets inside the water.
+        for j in 40..61 {
+            for i in 90..131 {
+                types[i + j * nx] = CellType::Solid;
+            }
+        }
+        for c in [140 + 80 * nx, 142 + 80 * nx, 141 + 79 * nx, 141 + 81 * nx] {
+            types[c] = CellType::Solid;
+        }
+        for k in 0..60 {
+            types[(11 + k * 17) % (nx - 2) + 1 + (10 + k % 130) * nx] = CellType::Air;
+        }
+        super::super::tests_support::restencil(&mut system, &types);
+        // Fluid with an equation on the grid's ring, which the level keeps solid.
+        for c in [5, nx - 1 + 70 * nx] {
+            types[c] = CellType::Fluid;
+            (system.diag[c], system.inv_diag[c]) = (1.0, 1.0);
+        }
+        let fluid = fluid_of(&system);
+        assert!(fluid.len() >= BUILD_PARALLEL_FLUID, "{} cells", fluid.len());
+        let mut whole = Multigrid::default();
+        whole.build(&system, &types, &fluid, ny);
+        assert!(whole.depth() >= 4, "{} levels", whole.depth());
+        assert_eq!(whole.levels[0].kind[141 + 80 * nx], SOLID, "walled in");
+        assert_eq!(whole.levels[0].kind[5], SOLID, "on the ring");
+        let want = levels_of(&whole);
+        for threads in [2, 3] {
+            let team = Team::new(threads);
+            // Built first for other water, with its vectors dirtied as a V-cycle leaves them.
+            let (shallow, shallow_types) = pool(nx, ny, 60);
+            let mut banded = Multigrid::default();
+            banded.build_on(&shallow, &shallow_types, &fluid_of(&shallow), ny, &team);
+            banded.levels[0].x.fill(7.0);
+            banded.build_on(&system, &types, &fluid, ny, &team);
+            assert!(
+                levels_of(&banded) == want,
+                "{threads} threads differ from one"
+            );
+        }
+    }
 
     #[test]
     fn every_level_counts_its_open_neighbours_and_lists_its_fluid_in_row_spans() {

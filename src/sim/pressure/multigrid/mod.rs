@@ -86,6 +86,10 @@ struct Level {
 pub struct Multigrid {
     levels: Vec<Level>,
     used: usize,
+    /// Scratch for the finest level's build on several threads: each band's fluid cells.
+    lists: Vec<Vec<u32>>,
+    /// The same for the bends of the levels built on several threads.
+    bend_lists: Vec<Vec<transfers::Bend>>,
 }
 
 /// Coarse index of fine index `i` (coarse cell `I ≥ 1` covers fine cells `2I − 2` and `2I − 1`).

@@ -75,14 +75,49 @@ pub(super) struct Bend {
 /// `coarse`'s solid cells.
 ///
 /// Only a cell whose parent is next to a solid coarse cell (`near_solid`) can bend, so the
-/// others are passed over by a lookup.
-pub(super) fn bends(fine: &mut Level, coarse: &Level) {
-    let (nx, cnx) = (fine.nx, coarse.nx);
+/// others are passed over by a lookup. From `parallel_from` fine fluid cells the cells are cut
+/// into [`PIECES`] runs on `exec`, each listed alone into `lists` and the lists joined in order:
+/// the same list.
+pub(super) fn bends(
+    fine: &mut Level,
+    coarse: &Level,
+    lists: &mut Vec<Vec<Bend>>,
+    parallel_from: usize,
+    exec: &impl Executor,
+) {
     assert_eq!(coarse.near_solid.len(), coarse.nx * coarse.ny);
+    let m = fine.cells.len();
+    if m < parallel_from || exec.threads() < 2 {
+        fine.bends.clear();
+        bends_of(&fine.cells, fine.nx, coarse, &mut fine.bends);
+        return;
+    }
+    lists.resize_with(PIECES, Vec::new);
+    let (cells, nx) = (&fine.cells, fine.nx);
+    let jobs: Vec<Job> = lists
+        .iter_mut()
+        .enumerate()
+        .map(|(k, list)| {
+            let run = &cells[k * m / PIECES..(k + 1) * m / PIECES];
+            Box::new(move || {
+                list.clear();
+                bends_of(run, nx, coarse, list);
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
     fine.bends.clear();
+    for list in lists.iter() {
+        fine.bends.extend_from_slice(list);
+    }
+}
+
+/// Appends the bends of `cells` (fine fluid cells in index order, `nx` a row) to `out`.
+fn bends_of(cells: &[u32], nx: usize, coarse: &Level, out: &mut Vec<Bend>) {
+    let cnx = coarse.nx;
     // The current row, so that a cell's coordinates need no division.
-    let (mut j, mut row_start, mut row_end) = (0, 0, nx);
-    for &c in &fine.cells {
+    let (mut j, mut row_start, mut row_end) = (0, 0, 0);
+    for &c in cells {
         if c as usize >= row_end {
             j = c as usize / nx;
             row_start = j * nx;
@@ -95,7 +130,7 @@ pub(super) fn bends(fine: &mut Level, coarse: &Level) {
         let (from, to) = (straight(i, j, cnx), stencil(i, j, coarse));
         for n in 1..4 {
             if from[n] != to[n] {
-                fine.bends.push(Bend {
+                out.push(Bend {
                     cell: c,
                     from: from[n] as u32,
                     to: to[n] as u32,
