@@ -228,7 +228,12 @@ impl ParticleHash {
                 Box::new(move || {
                     // The range cut where a part's cells begin or end, so that within a
                     // segment the same parts count and no cell tests which ones do.
-                    let mut cuts: Vec<usize> = own.iter().flat_map(|o| [o.start, o.end]).collect();
+                    // A part that touched none of the range has an empty clip, possibly past it.
+                    let mut cuts: Vec<usize> = own
+                        .iter()
+                        .filter(|o| !o.is_empty())
+                        .flat_map(|o| [o.start, o.end])
+                        .collect();
                     cuts.extend([0, starts.len()]);
                     cuts.sort_unstable();
                     cuts.dedup();
@@ -538,10 +543,16 @@ mod tests {
             hash.build(p);
             hash
         };
+        // The particles as a sort leaves them: each part touches only its own stretch of cells.
+        let in_order: Vec<Vec2> = serial(&positions)
+            .sorted
+            .iter()
+            .map(|&k| positions[k as usize])
+            .collect();
         for threads in [2, 3, 8, 16] {
             let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.022);
-            // Twice on one hash: the second build must find its histograms cleared.
-            for p in [&positions, &moved] {
+            // One after another on one hash: each build must find its histograms cleared.
+            for p in [&positions, &moved, &in_order] {
                 let want = serial(p);
                 hash.build_on(p, &Threads(threads));
                 assert_eq!(hash.sorted, want.sorted, "{threads} threads: order");
