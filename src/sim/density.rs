@@ -35,7 +35,20 @@ pub fn fluid_volume(grid: &MacGrid) -> f32 {
         return 0.0;
     }
     let inv = 1.0 / grid.rest_density;
-    let cells: f32 = grid.density.iter().map(|&d| (d * inv).min(1.0)).sum();
+    // Eight running sums, one per lane, so that the additions vectorise instead of waiting on
+    // one another.
+    let mut lanes = [0.0f32; 8];
+    let mut rows = grid.density.chunks_exact(8);
+    for r in &mut rows {
+        for (l, &d) in lanes.iter_mut().zip(r) {
+            *l += (d * inv).min(1.0);
+        }
+    }
+    for (l, &d) in lanes.iter_mut().zip(rows.remainder()) {
+        *l += (d * inv).min(1.0);
+    }
+    let cells = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
+        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
     cells * grid.cell_size * grid.cell_size
 }
 

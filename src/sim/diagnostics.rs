@@ -164,14 +164,27 @@ impl StepDiagnostics {
 
 /// Particle-side measurements: `(kinetic energy, rms speed, max speed)` for particles of `mass`.
 pub fn particle_energy(velocities: &[Vec2], mass: f32) -> (f32, f32, f32) {
-    let (mut sum2, mut max2) = (0.0f64, 0.0f32);
-    for v in velocities {
-        let s2 = v.length_squared();
-        sum2 += s2 as f64;
-        max2 = max2.max(s2);
+    // Four running sums, over every fourth particle each, so that the additions do not wait on
+    // one another (one chain of f64 additions took 0.17 ms at res 200).
+    let (mut sum2, mut max2) = ([0.0f64; 4], [0.0f32; 4]);
+    let mut quads = velocities.chunks_exact(4);
+    for q in &mut quads {
+        for k in 0..4 {
+            let s2 = q[k].length_squared();
+            sum2[k] += s2 as f64;
+            max2[k] = max2[k].max(s2);
+        }
     }
-    // A NaN anywhere must show, not vanish in `max`.
-    if velocities.iter().any(|v| !v.is_finite()) {
+    for (k, v) in quads.remainder().iter().enumerate() {
+        let s2 = v.length_squared();
+        sum2[k] += s2 as f64;
+        max2[k] = max2[k].max(s2);
+    }
+    let sum2 = (sum2[0] + sum2[1]) + (sum2[2] + sum2[3]);
+    let max2 = max2[0].max(max2[1]).max(max2[2].max(max2[3]));
+    // A NaN anywhere must show, not vanish in `max`. A NaN or infinite component makes the sum
+    // so, which spares the check for finite sums.
+    if !sum2.is_finite() && velocities.iter().any(|v| !v.is_finite()) {
         return (f32::NAN, f32::NAN, f32::NAN);
     }
     let n = velocities.len().max(1) as f64;
@@ -342,6 +355,26 @@ mod tests {
     use super::*;
     use crate::sim::SceneKind;
     use crate::sim::parallel::{ScopedThreads, Serial};
+
+    #[test]
+    fn kinetic_energy_is_half_m_v_squared_and_a_nan_or_infinity_in_any_lane_shows() {
+        // Eleven particles: two full groups of four and three left over. |v| = 5 for ten of
+        // them and 13 for one: KE = ½·m·(10·25 + 169), RMS = √(419/11), max 13.
+        let mut v = vec![Vec2::new(3.0, 4.0); 11];
+        v[6] = Vec2::new(5.0, 12.0);
+        let (ke, rms, max) = particle_energy(&v, 2.0);
+        assert_eq!(ke, 419.0);
+        assert!((rms - (419.0f32 / 11.0).sqrt()).abs() < 1e-6, "{rms}");
+        assert_eq!(max, 13.0);
+        for at in [0, 5, 9, 10] {
+            for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                let mut w = v.clone();
+                w[at].y = bad;
+                let (ke, rms, max) = particle_energy(&w, 2.0);
+                assert!(ke.is_nan() && rms.is_nan() && max.is_nan(), "{bad} at {at}");
+            }
+        }
+    }
 
     #[test]
     fn measuring_on_many_threads_gives_the_one_thread_figures() {
