@@ -27,8 +27,7 @@ pub struct FluidSettings {
     pub over_relaxation: f32,
     /// PCG relative tolerance; lower is more incompressible and slower. Default: `1e-2`.
     pub tolerance: f32,
-    /// Particle separation passes per 1/60 s of simulated time, each period's in the first
-    /// sub-step that reaches into it (spread over the sub-steps with drift compensation off); 0
+    /// Particle separation passes per 1/60 s of simulated time, spread over the sub-steps; 0
     /// switches separation off. Default: `2`.
     pub separation_iterations: u32,
     /// Distance, in particle diameters from 0.5 to 1, below which separation pushes a pair

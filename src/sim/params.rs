@@ -79,8 +79,7 @@ pub struct FluidParams {
     /// Preconditioner of [`PressureSolver::Pcg`]. Default: [`Preconditioner::Multigrid`].
     pub preconditioner: Preconditioner,
     /// Particle separation passes per 1/60 s of simulated time (Müller #18 runs them once a
-    /// 60 Hz frame), run in the sub-steps that
-    /// [`SeparationSchedule`](super::step::SeparationSchedule) picks;
+    /// 60 Hz frame), spread over the step's sub-steps ([`super::step::separation_passes`]);
     /// `0` switches separation off, which lets particles clump. Default: `2`.
     pub separation_iterations: u32,
     /// Distance, as a share of the particle diameter, below which separation pushes a pair

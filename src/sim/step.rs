@@ -226,50 +226,16 @@ pub fn sort(
 /// runs its passes once a 60 Hz frame.
 pub const SEPARATION_PERIOD: f32 = 1.0 / 60.0;
 
-/// When in a step [`separation_passes`] runs the passes that came due.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SeparationSchedule {
-    /// Each sub-step runs what came due in it: 2 passes over a step in three run as 1, 1, 0.
-    Spread,
-    /// Each period's passes run in the first sub-step that reaches into it: 2, 0, 0.
-    FrontLoaded,
-}
-
-impl SeparationSchedule {
-    /// The schedule for `params`: front-loaded while drift compensation holds the density.
-    ///
-    /// Separation needs the particles sorted into its hash, so a sub-step without passes
-    /// skips the sort ([`sorts_in_substep`]): spread passes sorted twice a step at res 200, where
-    /// the tank takes about 2.5 sub-steps a step, front-loaded ones once (about 0.7 ms a step
-    /// less on two cores). With drift compensation on, the volume is the same either way (the
-    /// stability matrix's dragged-obstacle run at res 50: final volume 0.996–0.999 with both
-    /// over 6–14 s). Without it, separation alone holds the density, and spreading holds it
-    /// better: 0.993–0.997 against 0.986–0.991.
-    pub fn for_params(params: &FluidParams) -> Self {
-        if params.drift_compensation {
-            Self::FrontLoaded
-        } else {
-            Self::Spread
-        }
-    }
-}
-
-/// Separation passes that the sub-step covering `from..to` seconds of a step `length` seconds
-/// long runs.
+/// Separation passes that the sub-step covering `from..to` seconds of its step runs.
 ///
 /// [`FluidParams::separation_iterations`] is a rate: passes per [`SEPARATION_PERIOD`] of
 /// simulated time, not per sub-step. Clumping grows with simulated time, so a step that the CFL
 /// rule cuts in three needs no more separation than one, and a 1/10 s step needs six times the
 /// passes of a 1/60 s one. The passes owed by time `t` are `⌈iterations · t / period⌉` (at
-/// least one once any time has passed); `schedule` says which sub-step runs them. Running the
-/// full count every sub-step made separation the largest stage at res 200.
-pub fn separation_passes(
-    iterations: u32,
-    from: f32,
-    to: f32,
-    length: f32,
-    schedule: SeparationSchedule,
-) -> u32 {
+/// least one once any time has passed); each sub-step runs what came due in it, so 2 passes
+/// over a step in three sub-steps run as 1, 1, 0. Running the full count every sub-step made
+/// separation the largest stage at res 200, where the tank needs about 2.6 sub-steps a step.
+pub fn separation_passes(iterations: u32, from: f32, to: f32) -> u32 {
     let owed = |t: f32| {
         if t <= 0.0 || iterations == 0 {
             return 0;
@@ -278,17 +244,7 @@ pub fn separation_passes(
         let passes = iterations as f32 * t / SEPARATION_PERIOD - 1e-3;
         (passes.ceil().max(1.0) as u64).min(u32::MAX as u64) as u32
     };
-    // Front-loaded, by time `t` every period it has reached into is paid for, up to the step's
-    // end.
-    let due = |t: f32| match schedule {
-        SeparationSchedule::Spread => owed(t),
-        SeparationSchedule::FrontLoaded if t <= 0.0 => 0,
-        SeparationSchedule::FrontLoaded => {
-            let periods = (t / SEPARATION_PERIOD - 1e-3).ceil().max(1.0);
-            owed((periods * SEPARATION_PERIOD).min(length.max(to)))
-        }
-    };
-    due(to).saturating_sub(due(from))
+    owed(to).saturating_sub(owed(from))
 }
 
 /// Whether a sub-step sorts the particles: the first of each step always (the order decays as
@@ -315,8 +271,6 @@ pub struct SubstepClock {
     pub taken: u32,
     /// Sub-steps still planned after the current one.
     pub left: u32,
-    /// The step's length, s.
-    pub length: f32,
 }
 
 /// One sub-step of a step.
@@ -330,20 +284,12 @@ pub struct Substep {
     pub from: f32,
     /// See `from`.
     pub to: f32,
-    /// The whole step's length, s.
-    pub length: f32,
 }
 
 impl Substep {
     /// Separation passes due in this sub-step ([`separation_passes`]).
     pub fn separation_passes(&self, params: &FluidParams) -> u32 {
-        separation_passes(
-            params.separation_iterations,
-            self.from,
-            self.to,
-            self.length,
-            SeparationSchedule::for_params(params),
-        )
+        separation_passes(params.separation_iterations, self.from, self.to)
     }
 }
 
@@ -352,7 +298,6 @@ impl SubstepClock {
     pub fn new(dt: f32) -> Self {
         Self {
             remaining: dt.max(0.0),
-            length: dt.max(0.0),
             ..Default::default()
         }
     }
@@ -377,7 +322,6 @@ impl SubstepClock {
             dt,
             from: self.elapsed,
             to: self.elapsed + dt,
-            length: self.length,
         };
         self.taken += 1;
         self.left = n - 1;
@@ -682,20 +626,11 @@ mod tests {
 
     /// The passes of each of `n` equal sub-steps of a step of `dt`.
     fn spread(iterations: u32, dt: f32, n: u32) -> Vec<u32> {
-        passes_with(iterations, dt, n, true)
-    }
-
-    /// The same with drift compensation on or off (front-loaded or spread passes).
-    fn passes_with(iterations: u32, dt: f32, n: u32, drift: bool) -> Vec<u32> {
         let mut clock = SubstepClock::new(dt);
         (0..n)
             .map(|k| {
                 let sub = clock.start(n - k, 100);
-                sub.separation_passes(&FluidParams {
-                    separation_iterations: iterations,
-                    drift_compensation: drift,
-                    ..Default::default()
-                })
+                separation_passes(iterations, sub.from, sub.to)
             })
             .collect()
     }
@@ -706,36 +641,22 @@ mod tests {
         for iterations in [0, 1, 2, 3, 7] {
             for n in 1..=10 {
                 let passes = spread(iterations, frame, n);
-                // A 60 Hz step runs exactly the count, however it is cut, all in its first
-                // sub-step: the only one that has to sort.
-                assert_eq!(passes[0], iterations, "{iterations} over {n}");
-                assert_eq!(passes[1..].iter().sum::<u32>(), 0, "{passes:?}");
-            }
-        }
-        assert_eq!(spread(2, frame, 3), [2, 0, 0]);
-        // A 1/10 s step in 10 sub-steps owes six frames' worth: 12 passes, each frame's two in
-        // the sub-step of 1/100 s that reaches into that frame (frames start at 0, 0.017, 0.033,
-        // 0.05, 0.067 and 0.083 s; the one at 0.05 is reached by the sub-step starting there).
-        assert_eq!(spread(2, 0.1, 10), [2, 2, 0, 2, 0, 2, 2, 0, 2, 0]);
-        // A 1/30 s step in three: the second sub-step reaches into the second frame.
-        assert_eq!(spread(2, 2.0 * frame, 3), [2, 2, 0]);
-        // Without drift compensation each sub-step runs what came due in it, at most one pass
-        // more than an even share, the same count in all.
-        for iterations in [0, 1, 2, 3, 7] {
-            for n in 1..=10 {
-                let passes = passes_with(iterations, frame, n, false);
+                // A 60 Hz step runs exactly the count, however it is cut, at most one pass
+                // more per sub-step than an even share.
                 assert_eq!(
                     passes.iter().sum::<u32>(),
                     iterations,
                     "{iterations} over {n}"
                 );
-                let share = iterations.div_ceil(n);
-                assert!(passes.iter().all(|&p| p <= share), "{passes:?}");
+                assert!(
+                    passes.iter().all(|&p| p <= iterations.div_ceil(n)),
+                    "{passes:?}"
+                );
             }
         }
-        assert_eq!(passes_with(2, frame, 3, false), [1, 1, 0]);
-        assert_eq!(passes_with(2, 0.1, 10, false).iter().sum::<u32>(), 12);
-        assert_eq!(passes_with(2, frame / 2.0, 1, false), [1]);
+        assert_eq!(spread(2, frame, 3), [1, 1, 0]);
+        // A 1/10 s step in 10 sub-steps owes six frames' worth: 12 passes.
+        assert_eq!(spread(2, 0.1, 10).iter().sum::<u32>(), 12);
         // A 1/120 s step owes half a frame: one pass (rounded up, never zero).
         assert_eq!(spread(2, frame / 2.0, 1), [1]);
         assert_eq!(spread(1, frame / 4.0, 1), [1]);
@@ -747,11 +668,6 @@ mod tests {
         let mut clock = SubstepClock::new(SEPARATION_PERIOD);
         let subs: Vec<Substep> = (0..3).map(|k| clock.start(3 - k, 10)).collect();
         let sorts: Vec<bool> = subs.iter().map(|s| sorts_in_substep(&params, s)).collect();
-        assert_eq!(sorts, [true, false, false]);
-        // A 1/30 s step separates, and so sorts, again when it reaches into its second frame.
-        let mut clock = SubstepClock::new(2.0 * SEPARATION_PERIOD);
-        let long: Vec<Substep> = (0..3).map(|k| clock.start(3 - k, 10)).collect();
-        let sorts: Vec<bool> = long.iter().map(|s| sorts_in_substep(&params, s)).collect();
         assert_eq!(sorts, [true, true, false]);
         let off = FluidParams {
             separation_iterations: 0,
@@ -759,13 +675,6 @@ mod tests {
         };
         let sorts: Vec<bool> = subs.iter().map(|s| sorts_in_substep(&off, s)).collect();
         assert_eq!(sorts, [true, false, false]);
-        // Spread passes (drift compensation off) sort again where the second pass runs.
-        let spread = FluidParams {
-            drift_compensation: false,
-            ..params
-        };
-        let sorts: Vec<bool> = subs.iter().map(|s| sorts_in_substep(&spread, s)).collect();
-        assert_eq!(sorts, [true, true, false]);
     }
 
     #[test]
