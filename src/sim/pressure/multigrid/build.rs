@@ -3,7 +3,9 @@
 //!
 //! It runs every projection (the fluid moves), so it is written to be cheap: the per-cell
 //! passes are selects that vectorise, compiled twice and picked at run time like the smoother
-//! (`avx2_twins!`), and the fluid lists are built by branch-free compaction.
+//! (`avx2_twins!`), and the fluid lists are built by branch-free compaction. On a fine-grained
+//! executor the finest level and the votes read from big levels run in bands of rows (each
+//! band's fluid list kept apart and the lists joined in order), the same levels as one band.
 
 use super::{AIR, COARSEST_CELLS, FLUID, Level, Multigrid, PIECES, SOLID, transfers};
 use crate::sim::CellType;

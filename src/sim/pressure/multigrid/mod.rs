@@ -25,7 +25,9 @@
 //!   bend at solids added after). Only levels big enough to pay
 //!   for the hand-off run on the executor (on the solve's team, the finest at res 200).
 //! - **Built every projection** ([`build`]): the finest level is the system itself; coarser ones
-//!   come from the children's votes.
+//!   come from the children's votes. The passes over the big levels (the finest level's stencil
+//!   and fluid list, the votes and the bent stencils) run in bands on the executor and join
+//!   their lists in order, so the levels are the same on any.
 
 mod build;
 mod smooth;
