@@ -7,7 +7,7 @@
 //! executor the finest level and the votes read from big levels run in bands of rows (each
 //! band's fluid list kept apart and the lists joined in order), the same levels as one band.
 
-use super::{AIR, COARSEST_CELLS, FLUID, Level, Multigrid, PIECES, SOLID, transfers};
+use super::{AIR, COARSEST_CELLS, FLUID, Level, Multigrid, PIECES, SOLID, join_lists, transfers};
 use crate::sim::CellType;
 use crate::sim::cpu::avx2_twins;
 use crate::sim::parallel::{Executor, Job, split_at_bounds, split_from};
@@ -91,63 +91,46 @@ impl Level {
                 &fluid_cells[lo..hi]
             })
             .collect();
+        lists.resize_with(bands, Vec::new);
+        let jobs: Vec<Job> = split_at_bounds(&mut self.kind, &cuts)
+            .into_iter()
+            .zip(split_at_bounds(&mut self.diag, &cuts))
+            .zip(split_at_bounds(&mut self.inv_diag, &cuts))
+            .zip(split_at_bounds(&mut self.x, &cuts))
+            .zip(split_at_bounds(&mut self.spans, rows))
+            .zip(lists.iter_mut())
+            .zip(fluid)
+            .enumerate()
+            .map(
+                |(k, ((((((kind, diag), inv_diag), x), spans), cells), fluid))| {
+                    let range = cuts[k]..cuts[k + 1];
+                    let band = FineBand {
+                        first_row: rows[k],
+                        kind,
+                        diag,
+                        inv_diag,
+                        x,
+                        cell_type: &cell_type[range.clone()],
+                        system_diag: &system.diag[range.clone()],
+                        system_inv: &system.inv_diag[range],
+                        fluid,
+                        spans,
+                        cells,
+                    };
+                    Box::new(move || {
+                        band.cells.clear();
+                        band.build(nx, ny);
+                    }) as Job
+                },
+            )
+            .collect();
         if bands == 1 {
-            self.cells.clear();
-            self.cells.reserve(m);
-            let band = FineBand {
-                first_row: 0,
-                kind: &mut self.kind,
-                diag: &mut self.diag,
-                inv_diag: &mut self.inv_diag,
-                x: &mut self.x,
-                cell_type,
-                system_diag: &system.diag,
-                system_inv: &system.inv_diag,
-                fluid: fluid_cells,
-                spans: &mut self.spans,
-                cells: &mut self.cells,
-            };
-            band.build(nx, ny);
+            // One band: its list is the level's, taken over without a copy.
+            jobs.into_iter().for_each(|job| job());
+            std::mem::swap(&mut self.cells, &mut lists[0]);
         } else {
-            lists.resize_with(bands, Vec::new);
-            let row_cuts: Vec<usize> = rows.to_vec();
-            let jobs: Vec<Job> = split_at_bounds(&mut self.kind, &cuts)
-                .into_iter()
-                .zip(split_at_bounds(&mut self.diag, &cuts))
-                .zip(split_at_bounds(&mut self.inv_diag, &cuts))
-                .zip(split_at_bounds(&mut self.x, &cuts))
-                .zip(split_at_bounds(&mut self.spans, &row_cuts))
-                .zip(lists.iter_mut())
-                .zip(fluid)
-                .enumerate()
-                .map(
-                    |(k, ((((((kind, diag), inv_diag), x), spans), cells), fluid))| {
-                        let range = cuts[k]..cuts[k + 1];
-                        let band = FineBand {
-                            first_row: rows[k],
-                            kind,
-                            diag,
-                            inv_diag,
-                            x,
-                            cell_type: &cell_type[range.clone()],
-                            system_diag: &system.diag[range.clone()],
-                            system_inv: &system.inv_diag[range],
-                            fluid,
-                            spans,
-                            cells,
-                        };
-                        Box::new(move || {
-                            band.cells.clear();
-                            band.build(nx, ny);
-                        }) as Job
-                    },
-                )
-                .collect();
             exec.run(jobs);
-            self.cells.clear();
-            for list in lists.iter() {
-                self.cells.extend_from_slice(list);
-            }
+            join_lists(lists, &mut self.cells);
         }
         self.span_cells = self.spans.iter().map(|&[lo, hi]| (hi - lo) as usize).sum();
     }
@@ -500,7 +483,7 @@ impl Multigrid {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests_support::{fluid_of, pool};
+    use super::super::tests_support::{fluid_of, obstructed_pool, pool};
     use super::*;
     use crate::sim::team::Team;
 
@@ -527,20 +510,9 @@ mod tests {
     #[test]
     fn the_levels_built_in_bands_on_a_team_are_the_levels_built_whole() {
         let (nx, ny) = (260, 200);
-        let (mut system, mut types) = pool(nx, ny, 150);
-        // A solid block, a walled-in fluid cell and air pockets inside the water.
-        for j in 40..61 {
-            for i in 90..131 {
-                types[i + j * nx] = CellType::Solid;
-            }
-        }
-        for c in [140 + 80 * nx, 142 + 80 * nx, 141 + 79 * nx, 141 + 81 * nx] {
-            types[c] = CellType::Solid;
-        }
-        for k in 0..60 {
-            types[(11 + k * 17) % (nx - 2) + 1 + (10 + k % 130) * nx] = CellType::Air;
-        }
-        super::super::tests_support::restencil(&mut system, &types);
+        // A solid block, air pockets inside the water and a fluid cell walled in.
+        let walls = [140 + 80 * nx, 142 + 80 * nx, 141 + 79 * nx, 141 + 81 * nx];
+        let (mut system, mut types) = obstructed_pool(nx, ny, &walls);
         // Fluid with an equation on the grid's ring, which the level keeps solid.
         for c in [5, nx - 1 + 70 * nx] {
             types[c] = CellType::Fluid;

@@ -94,6 +94,15 @@ pub struct Multigrid {
     bend_lists: Vec<Vec<transfers::Bend>>,
 }
 
+/// `lists` one after another into `out`, which they replace: how the passes of the build that
+/// run in bands join the bands' lists in order.
+fn join_lists<T: Copy>(lists: &[Vec<T>], out: &mut Vec<T>) {
+    out.clear();
+    for list in lists {
+        out.extend_from_slice(list);
+    }
+}
+
 /// Coarse index of fine index `i` (coarse cell `I ≥ 1` covers fine cells `2I − 2` and `2I − 1`).
 #[inline]
 fn parent(i: usize) -> usize {
@@ -194,6 +203,30 @@ pub(in crate::sim::pressure) mod tests_support {
                 0.0
             };
         }
+    }
+
+    /// A [`pool`] 150 cells deep (`nx × ny` at least 140 × 160) with a solid block, 60 one-cell
+    /// air pockets inside the water and the cells `solid` made solid: bent interpolation stencils
+    /// and spans with holes, on every level. Its stencil is set again from the changed cells.
+    pub(in crate::sim::pressure) fn obstructed_pool(
+        nx: usize,
+        ny: usize,
+        solid: &[usize],
+    ) -> (PressureSystem, Vec<CellType>) {
+        let (mut system, mut types) = pool(nx, ny, 150);
+        for j in 40..61 {
+            for i in 90..131 {
+                types[i + j * nx] = CellType::Solid;
+            }
+        }
+        for &c in solid {
+            types[c] = CellType::Solid;
+        }
+        for k in 0..60 {
+            types[(11 + k * 17) % (nx - 2) + 1 + (10 + k % 130) * nx] = CellType::Air;
+        }
+        restencil(&mut system, &types);
+        (system, types)
     }
 
     /// A `w × h` block of fluid with air above, in a grid with a solid ring.
@@ -326,18 +359,7 @@ mod tests {
     #[test]
     fn a_v_cycle_is_the_same_bits_on_every_executor() {
         let (nx, ny) = (260, 200);
-        let (mut system, mut types) = pool(nx, ny, 150);
-        // A solid block and air pockets inside the water: bent interpolation stencils and spans
-        // with holes, on every level.
-        for j in 40..61 {
-            for i in 90..131 {
-                types[i + j * nx] = CellType::Solid;
-            }
-        }
-        for k in 0..60 {
-            types[(11 + k * 17) % (nx - 2) + 1 + (10 + k % 130) * nx] = CellType::Air;
-        }
-        super::tests_support::restencil(&mut system, &types);
+        let (system, types) = super::tests_support::obstructed_pool(nx, ny, &[]);
         let b: Vec<f32> = (0..nx * ny)
             .map(|c| {
                 if system.diag[c] > 0.0 {

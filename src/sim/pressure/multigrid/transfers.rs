@@ -13,7 +13,7 @@
 //! all its smoothing and the residual).
 
 use super::smooth::{Kernels, for_rows, parallel};
-use super::{FLUID, Level, PIECES, SOLID, parent};
+use super::{FLUID, Level, PIECES, SOLID, join_lists, parent};
 use crate::sim::cpu::avx2_twins;
 use crate::sim::parallel::{Executor, Job, SharedMut};
 
@@ -87,7 +87,7 @@ pub(super) fn bends(
 ) {
     assert_eq!(coarse.near_solid.len(), coarse.nx * coarse.ny);
     let m = fine.cells.len();
-    if m < parallel_from || exec.threads() < 2 {
+    if m < parallel_from {
         fine.bends.clear();
         bends_of(&fine.cells, fine.nx, coarse, &mut fine.bends);
         return;
@@ -106,10 +106,7 @@ pub(super) fn bends(
         })
         .collect();
     exec.run(jobs);
-    fine.bends.clear();
-    for list in lists.iter() {
-        fine.bends.extend_from_slice(list);
-    }
+    join_lists(lists, &mut fine.bends);
 }
 
 /// Appends the bends of `cells` (fine fluid cells in index order, `nx` a row) to `out`.
