@@ -10,7 +10,16 @@
 //! `[h, (nx−1)·h] × [h, (ny−1)·h]`, so every stencil in the interior has all four neighbours
 //! without bounds checks.
 
+use crate::sim::parallel::{CHUNKS, Executor, Job, Serial, split_at_bounds, split_from};
 use glam::Vec2;
+
+/// Cells from which a whole-grid pass ([`MacGrid::enforce_solid_velocities_on`], the splat's
+/// cell classification) runs in bands of rows on a fine-grained executor: at res 200 (72,000
+/// cells) each such pass takes 50–100 µs on one core, twice or more a sub-step.
+const FINE_GRAINED_CELLS: usize = 16_384;
+
+/// The same on a task pool, whose batches start slower.
+const PARALLEL_CELLS: usize = 262_144;
 
 /// What a cell holds this step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
@@ -145,13 +154,13 @@ impl MacGrid {
     /// Marks only the tank walls solid, at rest.
     pub fn reset_solids(&mut self) {
         let (nx, ny) = (self.nx, self.ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = i + j * nx;
-                let wall = i == 0 || j == 0 || i == nx - 1 || j == ny - 1;
-                self.solid[c] = wall;
-                self.solid_velocity[c] = Vec2::ZERO;
-            }
+        // Row by row as fills, which run as wide stores: this runs every sub-step over the whole
+        // grid (cell by cell, about 0.1 ms at res 200).
+        self.solid_velocity.fill(Vec2::ZERO);
+        for (j, row) in self.solid.chunks_exact_mut(nx).enumerate() {
+            row.fill(j == 0 || j == ny - 1);
+            row[0] = true;
+            row[nx - 1] = true;
         }
     }
 
@@ -183,20 +192,36 @@ impl MacGrid {
     /// Sets every face that touches a solid cell to that solid's velocity (the no-penetration
     /// condition), so a moving obstacle pushes the water in the projection.
     pub fn enforce_solid_velocities(&mut self) {
+        self.enforce_solid_velocities_on(&Serial);
+    }
+
+    /// [`Self::enforce_solid_velocities`] in bands of rows on `exec` (each face is set from
+    /// the solid flags alone, so the result is the same on any executor).
+    pub fn enforce_solid_velocities_on(&mut self, exec: &impl Executor) {
         let nx = self.nx;
-        for j in 0..self.ny {
-            for i in 0..nx {
-                let c = i + j * nx;
-                if i > 0 && (self.solid[c] || self.solid[c - 1]) {
-                    let s = if self.solid[c] { c } else { c - 1 };
-                    self.u[c] = self.solid_velocity[s].x;
-                }
-                if j > 0 && (self.solid[c] || self.solid[c - nx]) {
-                    let s = if self.solid[c] { c } else { c - nx };
-                    self.v[c] = self.solid_velocity[s].y;
-                }
-            }
-        }
+        let rows = self.row_bands(exec);
+        let cuts: Vec<usize> = rows.iter().map(|&r| r * nx).collect();
+        let (solid, velocity) = (&self.solid[..], &self.solid_velocity[..]);
+        let jobs: Vec<Job> = split_at_bounds(&mut self.u, &cuts)
+            .into_iter()
+            .zip(split_at_bounds(&mut self.v, &cuts))
+            .zip(&rows)
+            .map(|((u, v), &j0)| {
+                Box::new(move || solid_faces(solid, velocity, nx, u, v, j0)) as Job
+            })
+            .collect();
+        exec.run(jobs);
+    }
+
+    /// Row cuts `[0, …, ny]` for a whole-grid pass on `exec`: [`CHUNKS`] bands where the grid
+    /// is big enough to pay for the hand-off ([`FINE_GRAINED_CELLS`]), else one.
+    pub fn row_bands(&self, exec: &impl Executor) -> Vec<usize> {
+        let bands = if self.len() >= split_from(exec, PARALLEL_CELLS, FINE_GRAINED_CELLS) {
+            CHUNKS.min(self.ny)
+        } else {
+            1
+        };
+        (0..=bands).map(|k| k * self.ny / bands).collect()
     }
 
     /// Velocity divergence of cell `c` in face-velocity units (m/s): `Σ outflow`. Divide by the
@@ -243,6 +268,40 @@ impl MacGrid {
     }
 }
 
+/// The faces of whole rows `j0..` held in `u` and `v` that touch a solid cell, set to its
+/// velocity: a `u` face to the solid cell's on its right, else its left; a `v` face to the one
+/// above it, else below. The grid's left column of `u` and bottom row of `v` face nothing.
+fn solid_faces(
+    solid: &[bool],
+    velocity: &[Vec2],
+    nx: usize,
+    u: &mut [f32],
+    v: &mut [f32],
+    j0: usize,
+) {
+    for (r, (u, v)) in u
+        .chunks_exact_mut(nx)
+        .zip(v.chunks_exact_mut(nx))
+        .enumerate()
+    {
+        let row = (j0 + r) * nx;
+        let (s, sv) = (&solid[row..row + nx], &velocity[row..row + nx]);
+        for i in 1..nx {
+            if s[i] || s[i - 1] {
+                u[i] = if s[i] { sv[i].x } else { sv[i - 1].x };
+            }
+        }
+        if row > 0 {
+            let (b, bv) = (&solid[row - nx..row], &velocity[row - nx..row]);
+            for i in 0..nx {
+                if s[i] || b[i] {
+                    v[i] = if s[i] { sv[i].y } else { bv[i].y };
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -280,6 +339,38 @@ mod tests {
         assert_eq!(solid, 2 * 6 + 2 * 5 - 4);
         assert!(!grid.solid[grid.index(1, 1)]);
         assert_eq!(grid.interior_size(), Vec2::new(2.0, 1.5));
+    }
+
+    #[test]
+    fn solid_faces_set_in_bands_on_a_team_are_those_set_on_one_thread() {
+        let mut grid = MacGrid::new(180, 120, 0.01);
+        grid.mark_solid_circle(Vec2::new(0.6, 0.5), 0.2, Vec2::new(-2.0, 0.7));
+        grid.mark_solid_circle(Vec2::new(1.2, 0.3), 0.1, Vec2::new(0.4, 3.0));
+        for c in 0..grid.len() {
+            grid.u[c] = (c % 17) as f32;
+            grid.v[c] = (c % 23) as f32;
+        }
+        let team = crate::sim::team::Team::new(3);
+        assert!(grid.row_bands(&team).len() > 2, "the team cuts the grid");
+        let (mut serial, mut banded) = (grid.clone(), grid.clone());
+        serial.enforce_solid_velocities();
+        banded.enforce_solid_velocities_on(&team);
+        assert_eq!((&banded.u, &banded.v), (&serial.u, &serial.v));
+        // Walls at rest, obstacles moving, the faces between two fluid cells untouched; a face
+        // between the obstacle and fluid takes the obstacle's velocity from either side.
+        assert_eq!(serial.u[serial.index(0, 50) + 1], 0.0);
+        assert_eq!(serial.v[serial.index(60, 50)], 0.7);
+        assert_eq!(serial.u[serial.index(120, 30)], 0.4);
+        let free = serial.index(150, 100);
+        assert_eq!(
+            (serial.u[free], serial.v[free]),
+            (grid.u[free], grid.v[free])
+        );
+        let edge = (1..serial.nx)
+            .map(|i| serial.index(i, 50))
+            .find(|&c| serial.solid[c - 1] && !serial.solid[c] && c % serial.nx > 30)
+            .unwrap();
+        assert_eq!(serial.u[edge], -2.0);
     }
 
     #[test]

@@ -18,7 +18,7 @@ mod to_particles;
 
 pub use to_particles::grid_to_particles;
 
-use super::parallel::{CHUNKS, Executor, Job, chunk_bounds};
+use super::parallel::{CHUNKS, Executor, Job, Serial, chunk_bounds, split_at_bounds};
 use super::{CellType, MacGrid, Transfer};
 use glam::{Mat2, Vec2};
 
@@ -51,6 +51,8 @@ pub struct SplatBuffers {
     u_faces: Vec<[f32; 3]>,
     /// Per-face `(known, v, Δv)`.
     v_faces: Vec<[f32; 3]>,
+    /// Each band's fluid cells while the fluid list is collected in bands.
+    lists: Vec<Vec<u32>>,
 }
 
 /// The band of grid rows that the bilinear stencils of `positions` touch, as its first row and
@@ -109,19 +111,52 @@ pub fn particles_to_grid(
     // moving obstacle imposes on a face reaches the particles like the pressure's does: the
     // merge writes it beside the grid's velocities.
     merge::merge_velocities(grid, &buffers.chunks, exec);
-    grid.enforce_solid_velocities();
-    reset_cell_types(grid);
-    for acc in &buffers.chunks {
-        let at = acc.row0 * grid.nx;
-        let types = &mut grid.cell_type[at..at + acc.occupied.len()];
-        for (t, &o) in types.iter_mut().zip(&acc.occupied) {
-            if o && *t == CellType::Air {
-                *t = CellType::Fluid;
-            }
-        }
-    }
-    fill_enclosed_holes(grid);
-    collect_fluid_cells(grid);
+    grid.enforce_solid_velocities_on(exec);
+    let rows = grid.row_bands(exec);
+    mark_cell_types(grid, &buffers.chunks, &rows, exec);
+    fill_enclosed_holes_on(grid, &rows, exec);
+    collect_fluid_cells_on(grid, &mut buffers.lists, &rows, exec);
+}
+
+/// Solid where the grid says solid, fluid where the splat marked a cell occupied (`chunks`),
+/// air elsewhere: [`reset_cell_types`] and the chunks' marks in one pass, in the bands of rows
+/// `rows` on `exec`. A cell's type depends only on its own flags, so any cut gives the same.
+fn mark_cell_types(
+    grid: &mut MacGrid,
+    chunks: &[ChunkSplat],
+    rows: &[usize],
+    exec: &impl Executor,
+) {
+    let nx = grid.nx;
+    let cuts: Vec<usize> = rows.iter().map(|&r| r * nx).collect();
+    let solid = &grid.solid[..];
+    let jobs: Vec<Job> = split_at_bounds(&mut grid.cell_type, &cuts)
+        .into_iter()
+        .zip(&cuts)
+        .map(|(types, &at)| {
+            Box::new(move || {
+                let end = at + types.len();
+                for (t, &s) in types.iter_mut().zip(&solid[at..end]) {
+                    *t = if s { CellType::Solid } else { CellType::Air };
+                }
+                for acc in chunks {
+                    // The chunk's marks that fall in this band.
+                    let from = acc.row0 * nx;
+                    let (lo, hi) = (from.max(at), (from + acc.occupied.len()).min(end));
+                    if lo >= hi {
+                        continue;
+                    }
+                    let marks = &acc.occupied[lo - from..hi - from];
+                    for (t, &o) in types[lo - at..hi - at].iter_mut().zip(marks) {
+                        if o && *t == CellType::Air {
+                            *t = CellType::Fluid;
+                        }
+                    }
+                }
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
 }
 
 /// Bilinear weights of `f` (grid coordinates, already shifted to the lattice) on its four
@@ -373,20 +408,97 @@ pub fn classify_cells(grid: &mut MacGrid, positions: &[Vec2]) {
 /// the loop runs in vector registers (it scans every cell, about 72,000 at res 200, each
 /// sub-step: 107 µs cell by cell with branches).
 fn fill_enclosed_holes(grid: &mut MacGrid) {
-    const STRETCH: usize = 128;
+    fill_enclosed_holes_on(grid, &[0, grid.ny], &Serial);
+}
+
+/// [`fill_enclosed_holes`] in the bands of rows `rows` on `exec`: each band decides its rows
+/// but its first while the bands' first rows stay as they are, then the first rows are decided
+/// on the calling thread. The pass gives the same result in any order, so the same as one
+/// band.
+fn fill_enclosed_holes_on(grid: &mut MacGrid, rows: &[usize], exec: &impl Executor) {
     let (nx, ny) = (grid.nx, grid.ny);
     if nx < 3 || ny < 3 {
         return;
     }
     let t = &mut grid.cell_type;
+    let bands = rows.len() - 1;
+    if bands < 2 || rows.windows(2).any(|w| w[1] < w[0] + 2) {
+        for j in 1..ny - 1 {
+            fill_row_of(t, nx, j);
+        }
+        return;
+    }
+    // Each band as its first row (kept in the first phase) and the rest, its body.
+    let mut cuts = Vec::with_capacity(2 * bands + 1);
+    for &r in &rows[..bands] {
+        cuts.extend([r * nx, (r + 1) * nx]);
+    }
+    cuts.push(ny * nx);
+    let mut pieces = split_at_bounds(t, &cuts).into_iter();
+    let (mut firsts, mut bodies) = (Vec::with_capacity(bands), Vec::with_capacity(bands));
+    while let (Some(first), Some(body)) = (pieces.next(), pieces.next()) {
+        firsts.push(&*first);
+        bodies.push(body);
+    }
+    let firsts = &firsts;
+    let jobs: Vec<Job> = bodies
+        .into_iter()
+        .enumerate()
+        .map(|(k, body)| {
+            Box::new(move || {
+                let body_rows = body.len() / nx;
+                for r in 0..body_rows {
+                    // Rows 0 and ny − 1 are the tank's walls.
+                    if rows[k] + 1 + r > ny - 2 {
+                        break;
+                    }
+                    let (before, rest) = body.split_at_mut(r * nx);
+                    let (row, after) = rest.split_at_mut(nx);
+                    let below = if r == 0 {
+                        firsts[k]
+                    } else {
+                        &before[(r - 1) * nx..]
+                    };
+                    let above = if after.is_empty() {
+                        firsts[k + 1]
+                    } else {
+                        &after[..nx]
+                    };
+                    fill_row(below, row, above);
+                }
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
+    for &j in &rows[1..bands] {
+        fill_row_of(&mut grid.cell_type, nx, j);
+    }
+}
+
+/// [`fill_row`] on row `j` of the cell types `t` (`nx` a row), between its neighbours.
+fn fill_row_of(t: &mut [CellType], nx: usize, j: usize) {
+    let (below, rest) = t.split_at_mut(j * nx);
+    let (row, above) = rest.split_at_mut(nx);
+    fill_row(&below[(j - 1) * nx..], row, &above[..nx]);
+}
+
+/// Fills the enclosed holes among the inner cells of `row`, between the rows `below` and
+/// `above` (at least as long): each stretch of cells is decided from the row as it stands
+/// into a buffer and copied back.
+fn fill_row(below: &[CellType], row: &mut [CellType], above: &[CellType]) {
+    const STRETCH: usize = 128;
+    let nx = row.len();
     let mut out = [CellType::Air; STRETCH];
-    for j in 1..ny - 1 {
-        let mut c0 = j * nx + 1;
-        let end = j * nx + nx - 1;
-        while c0 < end {
-            let len = (end - c0).min(STRETCH);
-            let at = |from: usize| &t[from..from + len];
-            let (centre, l, r, d, u) = (at(c0), at(c0 - 1), at(c0 + 1), at(c0 - nx), at(c0 + nx));
+    let mut c0 = 1;
+    while c0 < nx - 1 {
+        let len = (nx - 1 - c0).min(STRETCH);
+        {
+            let (centre, l, r) = (
+                &row[c0..c0 + len],
+                &row[c0 - 1..c0 - 1 + len],
+                &row[c0 + 1..c0 + 1 + len],
+            );
+            let (d, u) = (&below[c0..c0 + len], &above[c0..c0 + len]);
             for k in 0..len {
                 let fluid = |x: CellType| u8::from(x == CellType::Fluid);
                 let air = |x: CellType| x == CellType::Air;
@@ -395,9 +507,9 @@ fn fill_enclosed_holes(grid: &mut MacGrid) {
                 let fill = air(centre[k]) & (wet >= 3) & !open;
                 out[k] = if fill { CellType::Fluid } else { centre[k] };
             }
-            t[c0..c0 + len].copy_from_slice(&out[..len]);
-            c0 += len;
         }
+        row[c0..c0 + len].copy_from_slice(&out[..len]);
+        c0 += len;
     }
 }
 
@@ -410,11 +522,41 @@ fn reset_cell_types(grid: &mut MacGrid) {
 
 /// Lists the fluid cells in index order.
 fn collect_fluid_cells(grid: &mut MacGrid) {
+    collect_fluid_cells_on(grid, &mut Vec::new(), &[0, grid.ny], &Serial);
+}
+
+/// [`collect_fluid_cells`] in the bands of rows `rows` on `exec`: each band lists its own
+/// cells into one of `lists`, and the lists are joined in band order, so the list is the same
+/// on any executor.
+fn collect_fluid_cells_on(
+    grid: &mut MacGrid,
+    lists: &mut Vec<Vec<u32>>,
+    rows: &[usize],
+    exec: &impl Executor,
+) {
+    let nx = grid.nx;
+    let bands = rows.len() - 1;
+    lists.resize_with(bands, Vec::new);
+    let types = &grid.cell_type[..];
+    let jobs: Vec<Job> = lists
+        .iter_mut()
+        .zip(rows.windows(2))
+        .map(|(list, w)| {
+            let (from, to) = (w[0] * nx, w[1] * nx);
+            Box::new(move || {
+                list.clear();
+                for (k, &t) in types[from..to].iter().enumerate() {
+                    if t == CellType::Fluid {
+                        list.push((from + k) as u32);
+                    }
+                }
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
     grid.fluid_cells.clear();
-    for (c, &t) in grid.cell_type.iter().enumerate() {
-        if t == CellType::Fluid {
-            grid.fluid_cells.push(c as u32);
-        }
+    for list in lists.iter() {
+        grid.fluid_cells.extend_from_slice(list);
     }
 }
 
@@ -699,5 +841,97 @@ mod tests {
             );
             assert_eq!(again, serial, "{transfer:?}: reused buffers");
         }
+    }
+    #[test]
+    fn the_splat_on_a_team_sets_the_same_faces_cell_types_and_fluid_list_as_on_one_thread() {
+        // 200 × 120 cells, enough to be cut into bands of rows on a team: a moving obstacle in
+        // a block of water with two empty one-cell holes (filled as enclosed), and splashes.
+        let mut grid = MacGrid::new(200, 120, 0.01);
+        let centre = Vec2::new(0.9, 0.4);
+        grid.mark_solid_circle(centre, 0.12, Vec2::new(1.5, -0.5));
+        // Holes in a band's body and in a band's first row (the bands start every 15 rows).
+        let holes = [grid.index(150, 20), grid.index(60, 30)];
+        let mut positions: Vec<Vec2> = block(&grid, 0.005)
+            .into_iter()
+            .filter(|p| p.y < 0.7 && p.distance(centre) > 0.13)
+            .filter(|&p| {
+                let (i, j) = grid.cell_of(p);
+                !holes.contains(&grid.index(i, j))
+            })
+            .collect();
+        positions.extend((0..30).map(|k| Vec2::new(0.1 + 0.06 * k as f32, 1.05)));
+        let velocities: Vec<Vec2> = positions
+            .iter()
+            .map(|p| Vec2::new((9.0 * p.y).sin(), (4.0 * p.x).cos()))
+            .collect();
+        let affine = vec![Mat2::ZERO; positions.len()];
+        let team = crate::sim::team::Team::new(3);
+        assert_eq!(
+            grid.row_bands(&team).len(),
+            CHUNKS + 1,
+            "the team cuts the grid"
+        );
+        // Each run starts from buffers and a grid left by other water (stale band lists).
+        let other: Vec<Vec2> = positions
+            .iter()
+            .map(|&p| p * 0.5 + Vec2::splat(0.05))
+            .collect();
+        let fresh = || {
+            let (mut g, mut b) = (grid.clone(), SplatBuffers::default());
+            particles_to_grid(
+                &mut g,
+                &mut b,
+                &other,
+                &velocities,
+                &affine,
+                Transfer::Flip,
+                &Serial,
+            );
+            (g, b)
+        };
+        let (mut serial, mut buffers) = fresh();
+        particles_to_grid(
+            &mut serial,
+            &mut buffers,
+            &positions,
+            &velocities,
+            &affine,
+            Transfer::Flip,
+            &Serial,
+        );
+        let (mut banded, mut buffers) = fresh();
+        particles_to_grid(
+            &mut banded,
+            &mut buffers,
+            &positions,
+            &velocities,
+            &affine,
+            Transfer::Flip,
+            &team,
+        );
+        assert_eq!(banded.u, serial.u);
+        assert_eq!(banded.v, serial.v);
+        assert_eq!(
+            (&banded.u_prev, &banded.v_prev),
+            (&serial.u_prev, &serial.v_prev)
+        );
+        assert_eq!(banded.cell_type, serial.cell_type);
+        assert_eq!(banded.fluid_cells, serial.fluid_cells);
+        // Not trivially so: the obstacle's faces carry its velocity, the hole was filled, and
+        // the list holds the fluid cells in order, splashes included.
+        let inside = grid.index(90, 40);
+        assert_eq!((serial.u[inside], serial.v[inside]), (1.5, -0.5));
+        assert_eq!(grid.row_bands(&team)[2], 30);
+        for hole in holes {
+            assert_eq!(serial.cell_type[hole], CellType::Fluid);
+        }
+        let fluid: Vec<u32> = (0..serial.len() as u32)
+            .filter(|&c| serial.cell_type[c as usize] == CellType::Fluid)
+            .collect();
+        assert_eq!(serial.fluid_cells, fluid);
+        assert!(
+            fluid.iter().any(|&c| c as usize / grid.nx > 100),
+            "splash cells listed"
+        );
     }
 }
