@@ -261,18 +261,32 @@ pub fn project(
     };
     apply_pressure_gradient(grid, sub_cell, exec);
 
-    // The divergence error left behind, in 1/s.
-    let (mut max, mut sum2) = (0.0f32, 0.0f64);
-    let measured: &[u32] = if measure { &grid.fluid_cells } else { &[] };
-    for &c in measured {
-        let c = c as usize;
-        if system.diag[c] == 0.0 {
-            continue;
+    // The divergence error left behind, in 1/s: per run of fluid cells on `exec` (the largest
+    // error and the sum of squares, the sums added in run order).
+    let (max, sum2) = if measure {
+        let (grid, diag) = (&*grid, &system.diag[..]);
+        let cells = &grid.fluid_cells[..];
+        let bounds = chunk_bounds(cells.len());
+        let mut parts = [(0.0f32, 0.0f64); CHUNKS];
+        let jobs: Vec<Job> = parts
+            .iter_mut()
+            .zip(bounds.windows(2))
+            .map(|(part, w)| {
+                let run = &cells[w[0]..w[1]];
+                Box::new(move || *part = divergence_error(grid, diag, run, drift)) as Job
+            })
+            .collect();
+        if cells.len() >= split_from(exec, usize::MAX, ASSEMBLY_PARALLEL_FLUID) {
+            exec.run(jobs);
+        } else {
+            jobs.into_iter().for_each(|job| job());
         }
-        let err = (grid.divergence(c) - drift_target(grid, c, drift)).abs() * grid.inv_cell_size;
-        max = max.max(err);
-        sum2 += (err as f64).powi(2);
-    }
+        parts
+            .iter()
+            .fold((0.0f32, 0.0f64), |(m, s), &(pm, ps)| (m.max(pm), s + ps))
+    } else {
+        (0.0, 0.0)
+    };
     let count = grid.fluid_cells.len().max(1) as f64;
     ProjectionStats {
         iterations,
@@ -280,6 +294,22 @@ pub fn project(
         div_max: max,
         div_rms: (sum2 / count).sqrt() as f32,
     }
+}
+
+/// The largest divergence error left at the fluid cells `cells` that have an equation, in 1/s,
+/// and the sum of their squares.
+fn divergence_error(grid: &MacGrid, diag: &[f32], cells: &[u32], drift: f32) -> (f32, f64) {
+    let (mut max, mut sum2) = (0.0f32, 0.0f64);
+    for &c in cells {
+        let c = c as usize;
+        if diag[c] == 0.0 {
+            continue;
+        }
+        let err = (grid.divergence(c) - drift_target(grid, c, drift)).abs() * grid.inv_cell_size;
+        max = max.max(err);
+        sum2 += (err as f64).powi(2);
+    }
+    (max, sum2)
 }
 
 /// Smallest share of a cell the free surface may sit from a fluid cell's centre: closer, and the

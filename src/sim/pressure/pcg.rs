@@ -104,6 +104,48 @@ impl CellChunks {
         results
     }
 
+    /// [`Self::map_stretches`] that also zeroes the rest of each run's range of `out`, where
+    /// no stretch reaches: for a vector that must be zero outside the stretches and was not
+    /// cleared whole first (one pass over the grid on the calling thread).
+    fn map_stretches_zeroing<R: Send + Default + Copy>(
+        &self,
+        exec: &impl Executor,
+        out: &mut [f32],
+        f: impl Fn(&mut [f32], usize) -> R + Sync,
+    ) -> [R; CHUNKS] {
+        let mut results = [R::default(); CHUNKS];
+        let f = &f;
+        let jobs: Vec<Job> = split_at_bounds(out, &self.grid)
+            .into_iter()
+            .zip(results.iter_mut())
+            .zip(self.grid.iter().zip(self.dense))
+            .map(|((out, result), (&at, (lo, hi)))| {
+                Box::new(move || {
+                    let (head, rest) = out.split_at_mut(lo - at);
+                    let (stretch, tail) = rest.split_at_mut(hi - lo);
+                    head.fill(0.0);
+                    tail.fill(0.0);
+                    *result = f(stretch, lo);
+                }) as Job
+            })
+            .collect();
+        self.run(exec, jobs);
+        results
+    }
+
+    /// `out ← x` over the whole grid, each run copying its range.
+    fn copy(&self, exec: &impl Executor, out: &mut [f32], x: &[f32]) {
+        let jobs: Vec<Job> = split_at_bounds(out, &self.grid)
+            .into_iter()
+            .zip(&self.grid)
+            .map(|(out, &at)| {
+                let x = &x[at..at + out.len()];
+                Box::new(move || out.copy_from_slice(x)) as Job
+            })
+            .collect();
+        self.run(exec, jobs);
+    }
+
     /// `x · y` over the stretches, summed per run (in four interleaved partial sums, so the loop
     /// can vectorise) and then in run order: the same result on any number of threads.
     fn dot(&self, exec: &impl Executor, x: &[f32], y: &[f32]) -> f64 {
@@ -231,13 +273,14 @@ pub fn solve_pcg(
         preconditioner,
     } = settings;
     let n = pressure.len();
-    // The residual is written over the dense stretches only, so it starts at zero. With the
-    // multigrid preconditioner, `z` is written whole by the first V-cycle and `s` copied whole
-    // from it before either is read, and MIC(0)'s factor is not used: clearing those three
-    // (a megabyte a projection at res 200, mostly out of cache) would be wasted.
+    // The residual is zero outside the dense stretches: its first write zeroes the rest of
+    // each run's range beside the stretch, in the same jobs. With the multigrid
+    // preconditioner, `z` is written whole by the first V-cycle and `s` copied whole from it
+    // before either is read, and MIC(0)'s factor is not used: clearing those three (a megabyte
+    // a projection at res 200, mostly out of cache) would be wasted.
     let mic = preconditioner == Preconditioner::Mic0;
     for (v, clear) in [
-        (&mut buffers.residual, true),
+        (&mut buffers.residual, false),
         (&mut buffers.precon, mic),
         (&mut buffers.aux, mic),
         (&mut buffers.search, mic),
@@ -277,7 +320,7 @@ pub fn solve_pcg(
 
     // r ← b − A·p, fused with max|r|.
     let p = &*pressure;
-    let maxima = chunks.map_stretches(exec, r, |r, lo| residual_dense(system, p, r, lo));
+    let maxima = chunks.map_stretches_zeroing(exec, r, |r, lo| residual_dense(system, p, r, lo));
     let mut r_max = maxima.iter().copied().fold(0.0, f32::max);
     if r_max <= goal {
         return PcgOutcome {
@@ -304,7 +347,7 @@ pub fn solve_pcg(
         };
     let mut sigma = precondition(r, z, multigrid);
     // Both are zero outside the fluid.
-    s.copy_from_slice(z_of(preconditioner, z, multigrid));
+    chunks.copy(exec, s, z_of(preconditioner, z, multigrid));
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
@@ -583,5 +626,73 @@ mod tests {
             })
             .fold(0.0, f64::max);
         assert!(worst <= 1e-3 * 0.5 * 1.1, "worst residual {worst}");
+    }
+    #[test]
+    fn buffers_left_by_other_water_give_the_same_solve_and_keep_the_residual_zero_outside_the_fluid()
+     {
+        let team = crate::sim::team::Team::new(3);
+        let settings = PcgSettings {
+            tolerance: 1e-3,
+            max_iterations: 100,
+            preconditioner: Preconditioner::Multigrid,
+        };
+        // The deep pool first, then a shallower one with a solid block: the first leaves its
+        // residual over cells that are air or solid in the second.
+        let (deep, deep_types, deep_cells) = big_pool();
+        let (mut shallow, mut types) = super::super::multigrid::tests_support::pool(420, 380, 200);
+        for j in 60..120 {
+            for i in 150..260 {
+                types[i + j * 420] = CellType::Solid;
+            }
+        }
+        super::super::multigrid::tests_support::restencil(&mut shallow, &types);
+        let cells: Vec<u32> = (0..types.len() as u32)
+            .filter(|&c| types[c as usize] == CellType::Fluid)
+            .collect();
+        for &c in &cells {
+            shallow.rhs[c as usize] = ((c as usize * 104_729) % 89) as f32 / 89.0 - 0.5;
+        }
+        let shape = |types| GridShape {
+            cell_type: types,
+            ny: 380,
+        };
+        let mut reused = PcgBuffers::default();
+        let mut p = vec![0.0; deep_types.len()];
+        solve_pcg(
+            &deep,
+            &mut reused,
+            &mut p,
+            &deep_cells,
+            shape(&deep_types),
+            settings,
+            &team,
+        );
+        let mut p = vec![0.0; types.len()];
+        let again = solve_pcg(
+            &shallow,
+            &mut reused,
+            &mut p,
+            &cells,
+            shape(&types),
+            settings,
+            &team,
+        );
+        let mut q = vec![0.0; types.len()];
+        let fresh = solve_pcg(
+            &shallow,
+            &mut PcgBuffers::default(),
+            &mut q,
+            &cells,
+            shape(&types),
+            settings,
+            &team,
+        );
+        assert_eq!(again, fresh);
+        assert!(p.iter().zip(&q).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(again.iterations > 0 && again.residual <= 1e-3, "{again:?}");
+        let stray = (0..types.len())
+            .filter(|&c| types[c] != CellType::Fluid && reused.residual[c] != 0.0)
+            .count();
+        assert_eq!(stray, 0, "residual left outside the fluid");
     }
 }

@@ -34,7 +34,7 @@ mod smooth;
 mod transfers;
 
 use crate::sim::parallel::Executor;
-use smooth::{residual, sweep_pair};
+use smooth::{clear_x, residual, sweep_pair};
 use transfers::{prolong, restrict};
 
 /// Pre- and post-smoothing sweeps (each a red and a black half-sweep) per level.
@@ -145,8 +145,8 @@ impl Multigrid {
         {
             let level = &mut self.levels[l];
             // `x` is zero outside the fluid, so clearing it whole is clearing its fluid cells,
-            // as one dense store instead of one scattered store a cell.
-            level.x.fill(0.0);
+            // as dense stores instead of one scattered store a cell.
+            clear_x(level, exec);
             let sweeps = if last { COARSE_SWEEPS } else { SMOOTHING };
             for _ in 0..sweeps {
                 sweep_pair(level, true, exec);

@@ -237,6 +237,22 @@ fn bands_of(ny: usize) -> impl Iterator<Item = (usize, usize)> {
         .map(move |j0| (j0, (j0 + per).min(ny - 1)))
 }
 
+/// `x ← 0` on the whole level, in [`PIECES`] pieces on `exec` where the level's kernels run
+/// there (the finest level's `x` is about 290 KB at res 200, cleared before every V-cycle).
+pub(super) fn clear_x(level: &mut Level, exec: &impl Executor) {
+    if !parallel(level, exec, Kernels::best(exec)) {
+        level.x.fill(0.0);
+        return;
+    }
+    let n = level.x.len();
+    let bounds: Vec<usize> = (0..=PIECES).map(|k| k * n / PIECES).collect();
+    let jobs: Vec<Job> = crate::sim::parallel::split_at_bounds(&mut level.x, &bounds)
+        .into_iter()
+        .map(|x| Box::new(move || x.fill(0.0)) as Job)
+        .collect();
+    exec.run(jobs);
+}
+
 /// `r ← b − A·x` over each row's span (zero at the span's cells that are not fluid).
 pub(super) fn residual(level: &mut Level, exec: &impl Executor) {
     residual_with(level, exec, Kernels::best(exec));
