@@ -90,18 +90,7 @@ impl CellChunks {
         out: &mut [f32],
         f: impl Fn(&mut [f32], usize) -> R + Sync,
     ) -> [R; CHUNKS] {
-        let mut results = [R::default(); CHUNKS];
-        let f = &f;
-        let jobs: Vec<Job> = split_at_bounds(out, &self.grid)
-            .into_iter()
-            .zip(results.iter_mut())
-            .zip(self.grid.iter().zip(self.dense))
-            .map(|((out, result), (&at, (lo, hi)))| {
-                Box::new(move || *result = f(&mut out[lo - at..hi - at], lo)) as Job
-            })
-            .collect();
-        self.run(exec, jobs);
-        results
+        self.map_runs(exec, out, false, f)
     }
 
     /// [`Self::map_stretches`] that also zeroes the rest of each run's range of `out`, where
@@ -111,6 +100,18 @@ impl CellChunks {
         &self,
         exec: &impl Executor,
         out: &mut [f32],
+        f: impl Fn(&mut [f32], usize) -> R + Sync,
+    ) -> [R; CHUNKS] {
+        self.map_runs(exec, out, true, f)
+    }
+
+    /// The body of both: each run's job splits its range of `out` around its stretch, zeroes
+    /// the two sides if `zero_rest`, and runs `f` on the stretch.
+    fn map_runs<R: Send + Default + Copy>(
+        &self,
+        exec: &impl Executor,
+        out: &mut [f32],
+        zero_rest: bool,
         f: impl Fn(&mut [f32], usize) -> R + Sync,
     ) -> [R; CHUNKS] {
         let mut results = [R::default(); CHUNKS];
@@ -123,8 +124,10 @@ impl CellChunks {
                 Box::new(move || {
                     let (head, rest) = out.split_at_mut(lo - at);
                     let (stretch, tail) = rest.split_at_mut(hi - lo);
-                    head.fill(0.0);
-                    tail.fill(0.0);
+                    if zero_rest {
+                        head.fill(0.0);
+                        tail.fill(0.0);
+                    }
                     *result = f(stretch, lo);
                 }) as Job
             })

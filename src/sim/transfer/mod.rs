@@ -136,9 +136,7 @@ fn mark_cell_types(
         .map(|(types, &at)| {
             Box::new(move || {
                 let end = at + types.len();
-                for (t, &s) in types.iter_mut().zip(&solid[at..end]) {
-                    *t = if s { CellType::Solid } else { CellType::Air };
-                }
+                reset_types(types, &solid[at..end]);
                 for acc in chunks {
                     // The chunk's marks that fall in this band.
                     let from = acc.row0 * nx;
@@ -515,7 +513,12 @@ fn fill_row(below: &[CellType], row: &mut [CellType], above: &[CellType]) {
 
 /// Solid where the grid says solid, air elsewhere.
 fn reset_cell_types(grid: &mut MacGrid) {
-    for (t, &s) in grid.cell_type.iter_mut().zip(&grid.solid) {
+    reset_types(&mut grid.cell_type, &grid.solid);
+}
+
+/// Solid where `solid` says so, air elsewhere, cell by cell.
+fn reset_types(types: &mut [CellType], solid: &[bool]) {
+    for (t, &s) in types.iter_mut().zip(solid) {
         *t = if s { CellType::Solid } else { CellType::Air };
     }
 }
@@ -842,6 +845,7 @@ mod tests {
             assert_eq!(again, serial, "{transfer:?}: reused buffers");
         }
     }
+
     #[test]
     fn the_splat_on_a_team_sets_the_same_faces_cell_types_and_fluid_list_as_on_one_thread() {
         // 200 × 120 cells, enough to be cut into bands of rows on a team: a moving obstacle in
