@@ -48,7 +48,7 @@ fn main() -> ExitCode {
                 look: a.look.into(),
             });
             println!(
-                "{} particles, {:?} look, {} frames in {:.2} s: {:.1} FPS; {} fixed steps ({:.1}/s, physics {}, pacing {}); adapter {}",
+                "{} particles, {:?} look, {} frames in {:.2} s: {:.1} FPS; {} fixed steps ({:.1}/s, physics {}, pacing {}; {:.3} s of simulated time dropped, {:.3} s owed); adapter {}",
                 r.particles,
                 r.look,
                 r.frames,
@@ -58,6 +58,8 @@ fn main() -> ExitCode {
                 r.steps as f64 / r.seconds.max(1e-9),
                 if r.physics { "on" } else { "off" },
                 if r.pacing { "on" } else { "off" },
+                r.lost_seconds,
+                r.debt_seconds,
                 r.adapter
             );
             ExitCode::SUCCESS

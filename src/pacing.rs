@@ -13,6 +13,12 @@
 //! drawing itself is slow (lavapipe) physics still gets half of each frame, which keeps 25,752
 //! particles near real time (49 steps/s at 4.7 FPS). Only how much simulated time passes per
 //! frame changes: every step stays the same fixed step, so results do not depend on pacing.
+//!
+//! A cap drops the time a long frame brings beyond its allowed steps. When the long frame was a
+//! spike (one step that needed many sub-steps) and the frames after it have room, that time is
+//! owed, not lost: pacing keeps it as a debt of at most [`MAX_DEBT`] and adds it back to the fixed
+//! clock on later frames, as much as each frame's cap leaves room for. Sustained slow motion only
+//! fills the debt to its cap; the cap keeps it from fast-forwarding the water once the load drops.
 
 use crate::fluid::SimClock;
 use bevy::prelude::*;
@@ -20,6 +26,11 @@ use std::time::{Duration, Instant};
 
 /// Bevy's own catch-up cap: 250 ms of virtual time, 15 steps at 60 Hz.
 const BEVY_MAX_DELTA: Duration = Duration::from_millis(250);
+
+/// Most dropped time kept to be run later: Bevy's own catch-up cap, 15 steps at 60 Hz. At res
+/// 200 on the 16-core device a cap of 100 ms still lost 0.15–0.22 s in 11.5 s of frames (59.5–59.8
+/// fixed steps a second) where spikes came close together.
+pub const MAX_DEBT: Duration = BEVY_MAX_DELTA;
 
 /// Measures step and frame costs and sets `Time<Virtual>`'s maximum delta each frame. Works
 /// under `MinimalPlugins`.
@@ -68,11 +79,20 @@ pub struct Pacing {
     pub other_ms: f32,
     /// Fixed steps the next frame may run.
     pub max_steps: u32,
+    /// The fractional steps behind `max_steps`: the budget's and what the last frame left.
+    allowed: f32,
     /// Whether the cap is below Bevy's, i.e. the simulation may run slower than real time.
     pub limiting: bool,
     /// Simulated time per real second, smoothed: below 1 the water runs in slow motion
     /// (whether pacing or Bevy's own cap dropped the time).
     pub sim_speed: f32,
+    /// Virtual time the cap dropped and later frames have not yet run, at most [`MAX_DEBT`].
+    pub debt: Duration,
+    /// Virtual time dropped for good since the app started: beyond the debt's cap, or by
+    /// Bevy's own cap while pacing does not limit.
+    pub lost: Duration,
+    /// Debt this frame repaid to the fixed clock.
+    repaid: Duration,
     /// Start of this frame's fixed loop and the step count then.
     started: Option<(Instant, u64)>,
     /// Start of the previous frame's fixed loop and the wall time its steps took, ms.
@@ -85,18 +105,21 @@ impl Default for Pacing {
             step_ms: 0.0,
             other_ms: 0.0,
             max_steps: 15,
+            allowed: 15.0,
             limiting: false,
             sim_speed: 1.0,
+            debt: Duration::ZERO,
+            lost: Duration::ZERO,
+            repaid: Duration::ZERO,
             started: None,
             previous: None,
         }
     }
 }
 
-/// Fixed steps one frame may run: enough to fill the frame budget of `min_fps` beside the rest
-/// of the frame (`other_ms`), at least as much time as the rest of the frame, at least one step,
-/// at most `limit`.
-pub fn max_steps_per_frame(step_ms: f32, other_ms: f32, min_fps: f32, limit: u32) -> u32 {
+/// Fixed steps, fractional, that fill the frame budget of `min_fps` beside the rest of the frame
+/// (`other_ms`), physics getting at least as much time as the rest of the frame.
+pub fn steps_in_budget(step_ms: f32, other_ms: f32, min_fps: f32) -> f32 {
     let min_fps = if min_fps.is_nan() {
         30.0
     } else {
@@ -104,8 +127,35 @@ pub fn max_steps_per_frame(step_ms: f32, other_ms: f32, min_fps: f32, limit: u32
     };
     let other_ms = other_ms.max(0.0);
     let budget = (1000.0 / min_fps - other_ms).max(other_ms);
-    let steps = (budget / step_ms.max(1e-3)).floor();
-    (steps.min(limit as f32) as u32).clamp(1, limit.max(1))
+    budget / step_ms.max(1e-3)
+}
+
+/// Fixed steps one frame may run: the whole steps of [`steps_in_budget`], at least one, at most
+/// `limit`.
+pub fn max_steps_per_frame(step_ms: f32, other_ms: f32, min_fps: f32, limit: u32) -> u32 {
+    whole_steps(steps_in_budget(step_ms, other_ms, min_fps), limit)
+}
+
+/// `steps` rounded down, at least one, at most `limit` (NaN: `limit`).
+fn whole_steps(steps: f32, limit: u32) -> u32 {
+    let steps = if steps.is_nan() { f32::MAX } else { steps };
+    (steps.floor().min(limit as f32) as u32).clamp(1, limit.max(1))
+}
+
+/// The steps the next frame may run, and the allowance they come from, when each frame's budget
+/// holds `budget_steps` (fractional) and the last frame, allowed `allowed` steps' worth, ran
+/// `ran`.
+///
+/// Whole steps alone would waste the fraction: a budget of 1.94 steps (15.5 ms steps in 30 ms)
+/// ran one step a frame, 18.5 ms frames bringing 16.7 ms of steps at most, so the water fell
+/// behind with the window at 54 FPS. The unused fraction is carried instead, so frames run one
+/// or two steps and average the budget. A frame that ran less than it was allowed (it was not
+/// behind) carries less than one step, so no frame runs more than the budget's steps rounded up.
+pub fn next_allowance(budget_steps: f32, allowed: f32, ran: u64, limit: u32) -> (u32, f32) {
+    let carried = (allowed - ran as f32).clamp(0.0, 0.999);
+    let carried = if carried.is_nan() { 0.0 } else { carried };
+    let allowed = budget_steps + carried;
+    (whole_steps(allowed, limit), allowed)
 }
 
 /// The virtual time the next frame may add so that it runs at most `max_steps` fixed steps of
@@ -124,10 +174,44 @@ pub fn paced_max_delta(dt: Duration, max_steps: u32, overstep: Duration) -> Dura
         .max(dt * max_steps.max(1) / 2)
 }
 
+/// The virtual time a frame's clock update dropped: what the real delta brought beyond the cap,
+/// at the clock's effective speed (0 while paused).
+pub fn dropped_time(real_delta: Duration, max_delta: Duration, speed: f64) -> Duration {
+    let speed = if speed.is_finite() {
+        speed.max(0.0)
+    } else {
+        0.0
+    };
+    real_delta.saturating_sub(max_delta).mul_f64(speed)
+}
+
+/// How much of `debt` a frame may add to the fixed clock: what keeps the time it runs
+/// (`overstep` carried in, `delta` of its own, the repayment) under `max_steps + 1` steps, the
+/// same room [`paced_max_delta`] gives, so a repaying frame runs no more steps than its cap.
+pub fn repayment(
+    debt: Duration,
+    dt: Duration,
+    max_steps: u32,
+    overstep: Duration,
+    delta: Duration,
+) -> Duration {
+    let room = (dt * (max_steps.max(1) + 1))
+        .saturating_sub(Duration::from_micros(1))
+        .saturating_sub(overstep + delta);
+    debt.min(room)
+}
+
 /// Smoothing of the measured times (weight of the newest sample).
 const SMOOTHING: f32 = 0.3;
 
-fn start_fixed_loop(mut pacing: ResMut<Pacing>, clock: Res<SimClock>) {
+fn start_fixed_loop(
+    mut pacing: ResMut<Pacing>,
+    clock: Res<SimClock>,
+    real: Res<Time<Real>>,
+    virt: Res<Time<Virtual>>,
+    mut fixed: ResMut<Time<Fixed>>,
+) {
+    repay_debt(&mut pacing, &real, &virt, &mut fixed);
     let now = Instant::now();
     // The rest of the frame is its wall time less its physics: drawing that overlaps the steps
     // (Bevy renders the previous frame in parallel) costs the frame nothing extra.
@@ -136,6 +220,39 @@ fn start_fixed_loop(mut pacing: ResMut<Pacing>, clock: Res<SimClock>) {
         pacing.other_ms += SMOOTHING * (other - pacing.other_ms);
     }
     pacing.started = Some((now, clock.steps));
+}
+
+/// Adds what the cap dropped this frame to the debt, and repays what the frame has room for.
+/// Only a cap that pacing set counts: Bevy's own 250 ms cap (pacing off or not limiting) drops
+/// time as Bevy does.
+fn repay_debt(
+    pacing: &mut Pacing,
+    real: &Time<Real>,
+    virt: &Time<Virtual>,
+    fixed: &mut Time<Fixed>,
+) {
+    pacing.repaid = Duration::ZERO;
+    let dropped = dropped_time(real.delta(), virt.max_delta(), virt.effective_speed_f64());
+    if !pacing.limiting {
+        pacing.lost += dropped + pacing.debt;
+        pacing.debt = Duration::ZERO;
+        return;
+    }
+    let owed = pacing.debt + dropped;
+    pacing.debt = owed.min(MAX_DEBT);
+    pacing.lost += owed - pacing.debt;
+    let repay = repayment(
+        pacing.debt,
+        fixed.timestep(),
+        pacing.max_steps,
+        fixed.overstep(),
+        virt.delta(),
+    );
+    if repay > Duration::ZERO {
+        fixed.accumulate_overstep(repay);
+        pacing.debt -= repay;
+        pacing.repaid = repay;
+    }
 }
 
 fn finish_fixed_loop(
@@ -147,7 +264,8 @@ fn finish_fixed_loop(
     mut virt: ResMut<Time<Virtual>>,
 ) {
     if real.delta_secs() > 0.0 {
-        let speed = (virt.delta_secs() / real.delta_secs()).min(1.0);
+        let run = virt.delta_secs() + pacing.repaid.as_secs_f32();
+        let speed = (run / real.delta_secs()).min(1.0);
         pacing.sim_speed += SMOOTHING * (speed - pacing.sim_speed);
     }
     let now = Instant::now();
@@ -169,10 +287,11 @@ fn finish_fixed_loop(
     let limit = (BEVY_MAX_DELTA.as_secs_f64() / dt.as_secs_f64())
         .round()
         .max(1.0) as u32;
-    pacing.max_steps = if settings.enabled && pacing.step_ms > 0.0 {
-        max_steps_per_frame(pacing.step_ms, pacing.other_ms, settings.min_fps, limit)
+    (pacing.max_steps, pacing.allowed) = if settings.enabled && pacing.step_ms > 0.0 {
+        let budget = steps_in_budget(pacing.step_ms, pacing.other_ms, settings.min_fps);
+        next_allowance(budget, pacing.allowed, steps, limit)
     } else {
-        limit
+        (limit, limit as f32)
     };
     pacing.limiting = pacing.max_steps < limit;
     let max_delta = if pacing.limiting {
@@ -250,5 +369,80 @@ mod tests {
         assert_eq!(max_steps_per_frame(1.0, 0.0, 30.0, 0), 1);
         // Unknown cost: Bevy's own cap.
         assert_eq!(max_steps_per_frame(f32::NAN, f32::NAN, f32::NAN, 15), 15);
+    }
+
+    #[test]
+    fn a_capped_frame_drops_what_came_beyond_its_cap_at_the_clock_speed() {
+        let ms = Duration::from_millis;
+        assert_eq!(dropped_time(ms(200), ms(30), 1.0), ms(170));
+        assert_eq!(dropped_time(ms(200), ms(30), 0.5), ms(85));
+        assert_eq!(dropped_time(ms(20), ms(30), 1.0), Duration::ZERO);
+        // Paused (effective speed 0) or nonsense: nothing owed.
+        assert_eq!(dropped_time(ms(200), ms(30), 0.0), Duration::ZERO);
+        assert_eq!(dropped_time(ms(200), ms(30), f64::NAN), Duration::ZERO);
+    }
+
+    #[test]
+    fn repaying_debt_never_lets_a_frame_run_more_steps_than_its_cap() {
+        let dt = Duration::from_secs_f64(1.0 / 60.0);
+        let debt = Duration::from_millis(100);
+        for max_steps in [1, 2, 4] {
+            for overstep_ms in [0.0, 5.0, 16.0] {
+                for delta_ms in [0.0, 1.0, 8.0, 30.0] {
+                    let overstep = Duration::from_secs_f64(overstep_ms / 1e3);
+                    let delta = Duration::from_secs_f64(delta_ms / 1e3)
+                        .min(paced_max_delta(dt, max_steps, overstep));
+                    let repay = repayment(debt, dt, max_steps, overstep, delta);
+                    let total = overstep + delta + repay;
+                    let steps = (total.as_secs_f64() / dt.as_secs_f64()).floor() as u32;
+                    assert!(steps <= max_steps, "{steps} > {max_steps}");
+                    // A frame with room uses it all (up to the debt).
+                    assert!(
+                        repay == debt || steps == max_steps,
+                        "{max_steps} steps allowed, {steps} run, {repay:?} repaid"
+                    );
+                }
+            }
+        }
+        // A small debt is repaid whole.
+        let small = Duration::from_millis(3);
+        assert_eq!(
+            repayment(small, dt, 2, Duration::ZERO, Duration::from_millis(8)),
+            small
+        );
+    }
+
+    #[test]
+    fn a_fractional_budget_is_carried_so_frames_average_it() {
+        // 1.94 steps in the budget, every frame behind (it runs all it may): one or two steps a
+        // frame, 194 in 100 frames, where whole steps alone would run 100.
+        let (mut total, mut allowed) = (0u64, 1.94);
+        let mut may = whole_steps(allowed, 15);
+        for _ in 0..100 {
+            assert!((1..=2).contains(&may), "{may} steps");
+            total += may as u64;
+            (may, allowed) = next_allowance(1.94, allowed, may as u64, 15);
+        }
+        assert!((193..=195).contains(&total), "{total} steps in 100 frames");
+        // 1.2 in the budget: 120 in 100 frames.
+        let (mut total, mut allowed) = (0u64, 1.2);
+        let mut may = 1;
+        for _ in 0..100 {
+            total += may as u64;
+            (may, allowed) = next_allowance(1.2, allowed, may as u64, 15);
+        }
+        assert!((119..=121).contains(&total), "{total} steps in 100 frames");
+    }
+
+    #[test]
+    fn a_frame_that_was_not_behind_carries_less_than_a_step() {
+        // Allowed 2.9, ran none (no backlog): the next frame may run the budget rounded up, 3,
+        // not 2.9 + 2.9.
+        assert_eq!(next_allowance(2.4, 2.9, 0, 15).0, 3);
+        assert_eq!(next_allowance(0.5, 40.0, 0, 15).0, 1);
+        // The cap and nonsense.
+        assert_eq!(next_allowance(40.0, 0.0, 0, 15).0, 15);
+        assert_eq!(next_allowance(f32::NAN, f32::NAN, 3, 15).0, 15);
+        assert_eq!(next_allowance(0.0, 0.0, 3, 15).0, 1);
     }
 }

@@ -128,6 +128,12 @@ pub struct RenderReport {
     pub seconds: f64,
     /// Fixed simulation steps run while timing.
     pub steps: u64,
+    /// Simulated time dropped for good while timing, s: beyond pacing's debt, or by Bevy's own
+    /// 250 ms cap while pacing does not limit.
+    pub lost_seconds: f64,
+    /// Simulated time pacing still owed when timing ended, s: dropped by a capped frame, to be
+    /// run on later frames with room.
+    pub debt_seconds: f64,
     /// Whether physics ran.
     pub physics: bool,
     /// Whether frame pacing capped the catch-up steps.
@@ -167,7 +173,7 @@ struct BenchPlan {
     warmup: u32,
     frames: u32,
     seen: u32,
-    start: Option<(std::time::Instant, u64)>,
+    start: Option<(std::time::Instant, u64, std::time::Duration)>,
 }
 
 /// Renders `scene` into a 1600×900 offscreen image for `frames` frames (after a warm-up), with
@@ -254,15 +260,17 @@ fn time_frames(
     mut plan: ResMut<BenchPlan>,
     sink: Res<ReportSink>,
     clock: Res<crate::fluid::SimClock>,
+    pacing: Option<Res<crate::pacing::Pacing>>,
     particles: Query<(), With<crate::fluid::Particle>>,
     adapter: Option<Res<bevy::render::renderer::RenderAdapterInfo>>,
     mut exit: MessageWriter<AppExit>,
 ) {
     plan.seen += 1;
+    let (lost, debt) = pacing.map(|p| (p.lost, p.debt)).unwrap_or_default();
     if plan.seen == plan.warmup {
-        plan.start = Some((std::time::Instant::now(), clock.steps));
+        plan.start = Some((std::time::Instant::now(), clock.steps, lost));
     }
-    if let Some((start, steps)) = plan.start
+    if let Some((start, steps, lost_before)) = plan.start
         && plan.seen == plan.warmup + plan.frames
     {
         let Ok(mut report) = sink.0.lock() else {
@@ -271,6 +279,8 @@ fn time_frames(
         report.frames = plan.frames;
         report.seconds = start.elapsed().as_secs_f64();
         report.steps = clock.steps - steps;
+        report.lost_seconds = (lost - lost_before).as_secs_f64();
+        report.debt_seconds = debt.as_secs_f64();
         report.particles = particles.iter().count();
         report.adapter = adapter
             .map(|a| format!("{} ({:?})", a.name, a.backend))

@@ -5,8 +5,8 @@ mod common;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use common::*;
-use flipbox::fluid::{FluidGrid, ObstacleBody};
-use flipbox::pacing::{Pacing, PacingPlugin, PacingSettings};
+use flipbox::fluid::{FluidGrid, ObstacleBody, SimClock};
+use flipbox::pacing::{MAX_DEBT, Pacing, PacingPlugin, PacingSettings, steps_in_budget};
 use flipbox::prelude::*;
 use flipbox::sim::Simulation;
 use std::collections::BTreeMap;
@@ -185,4 +185,137 @@ fn pacing_with_room_in_the_budget_keeps_real_time() {
     }
     let pacing = *app.world().resource::<Pacing>();
     assert!(!pacing.limiting, "{pacing:?}");
+}
+
+/// An app whose fixed step costs 10 ms of wall time and does nothing else, paced to protect
+/// `min_fps`.
+fn app_with_10_ms_steps(min_fps: f32) -> App {
+    let mut app = App::new();
+    app.add_plugins(MinimalPlugins)
+        .add_plugins(PacingPlugin)
+        .insert_resource(PacingSettings {
+            enabled: true,
+            min_fps,
+        })
+        .init_resource::<SimClock>()
+        .insert_resource(Time::<Fixed>::from_hz(60.0))
+        .add_systems(FixedUpdate, |mut clock: ResMut<SimClock>| {
+            std::thread::sleep(Duration::from_millis(10));
+            clock.steps += 1;
+        });
+    app
+}
+
+/// Runs one frame of `ms` real milliseconds; returns the fixed steps it ran, checked against
+/// the cap pacing set for it.
+fn frame(app: &mut App, ms: u64) -> u64 {
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
+        ms,
+    )));
+    let cap = app.world().resource::<Pacing>().max_steps as u64;
+    let before = app.world().resource::<SimClock>().steps;
+    app.update();
+    let ran = app.world().resource::<SimClock>().steps - before;
+    assert!(ran <= cap, "{ran} steps in a frame capped at {cap}");
+    ran
+}
+
+#[test]
+fn a_frame_spike_that_pacing_caps_is_run_on_the_frames_after_it() {
+    // 100 FPS leaves 10 ms: one step a frame (two where tests beside this one stretch the rest
+    // of the frame, which physics may then match).
+    let mut app = app_with_10_ms_steps(100.0);
+    for _ in 0..8 {
+        frame(&mut app, 16);
+    }
+    let dt = Duration::from_secs_f64(1.0 / 60.0);
+    let cap = app.world().resource::<Pacing>().max_steps;
+    let overstep = app.world().resource::<Time<Fixed>>().overstep();
+    // The time the spike's frame may run: its cap's steps and less than one more.
+    let room = dt * (cap + 1) - Duration::from_micros(1);
+    let before = app.world().resource::<SimClock>().steps;
+    let lost_before = app.world().resource::<Pacing>().lost;
+    // A 400 ms spike: the cap's steps run, the clock drops about 367 ms, 250 ms of it is kept
+    // as debt and the rest is reported lost.
+    assert_eq!(frame(&mut app, 400), cap as u64);
+    let pacing = *app.world().resource::<Pacing>();
+    assert_eq!(pacing.debt, MAX_DEBT);
+    let lost = pacing.lost - lost_before;
+    let dropped = Duration::from_millis(400) - (room - overstep);
+    assert!(
+        lost.abs_diff(dropped - MAX_DEBT) < Duration::from_micros(10),
+        "lost {lost:?}, dropped {dropped:?}"
+    );
+    // Thirty 1 ms frames, each with room for a step: the debt runs at most each frame's cap,
+    // and is gone before they end.
+    for _ in 0..30 {
+        frame(&mut app, 1);
+    }
+    assert_eq!(app.world().resource::<Pacing>().debt, Duration::ZERO);
+    // All the time but what the cap dropped beyond the debt was run: the spike's room, the
+    // debt and the 30 ms of short frames.
+    let kept = room + MAX_DEBT + Duration::from_millis(30);
+    let expected = (kept.as_secs_f64() / dt.as_secs_f64()).floor() as u64;
+    let ran = app.world().resource::<SimClock>().steps - before;
+    assert!(
+        ran + 1 >= expected && ran <= expected,
+        "{ran} steps, expected {expected} (without the debt: 3 or 4)"
+    );
+}
+
+#[test]
+fn sustained_slow_motion_owes_no_more_than_the_debt_cap() {
+    let mut app = app_with_10_ms_steps(100.0);
+    for _ in 0..8 {
+        frame(&mut app, 16);
+    }
+    // Ten one-second frames: slow motion, the debt stays at its cap.
+    for _ in 0..10 {
+        assert!(frame(&mut app, 1000) >= 1);
+    }
+    assert_eq!(app.world().resource::<Pacing>().debt, MAX_DEBT);
+    // Then cheap frames of 1 ms: what is run beyond their own time is the cap's 15 steps, not
+    // the ten seconds that went by.
+    let before = app.world().resource::<SimClock>().steps;
+    let overstep = app.world().resource::<Time<Fixed>>().overstep();
+    for _ in 0..40 {
+        frame(&mut app, 1);
+    }
+    let ran = app.world().resource::<SimClock>().steps - before;
+    let dt = 1.0 / 60.0;
+    let most = ((overstep.as_secs_f64() + MAX_DEBT.as_secs_f64() + 0.040) / dt).floor() as u64;
+    assert!(
+        ran <= most && ran + 1 >= most,
+        "{ran} steps, at most {most}"
+    );
+}
+
+#[test]
+fn a_budget_of_two_and_a_half_steps_runs_two_and_a_half_a_frame_on_average() {
+    // 40 FPS leaves 25 ms, two and a half 10 ms steps. One-second frames keep physics behind.
+    let mut app = app_with_10_ms_steps(40.0);
+    for _ in 0..4 {
+        frame(&mut app, 1000);
+    }
+    // Each frame's budget in steps, from the costs pacing measured before it (tests running
+    // beside this one stretch the steps and shift it from 2.5).
+    let (mut total, mut budgets, mut whole) = (0, 0.0, 0);
+    for i in 0..20 {
+        let p = *app.world().resource::<Pacing>();
+        let budget = steps_in_budget(p.step_ms, p.other_ms, 40.0);
+        let ran = frame(&mut app, 1000);
+        assert!(
+            ran >= 1 && ran as f32 <= budget.ceil(),
+            "frame {i} ran {ran} steps on a budget of {budget}"
+        );
+        total += ran;
+        budgets += budget;
+        whole += (budget.floor() as u64).max(1);
+    }
+    // The steps add up to the budgets (less the fraction still carried), not to their whole
+    // steps alone.
+    assert!(
+        (total as f32 - budgets).abs() <= 1.5,
+        "{total} steps on budgets adding up to {budgets} (whole steps: {whole})"
+    );
 }
