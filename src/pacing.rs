@@ -80,7 +80,7 @@ pub struct Pacing {
     /// Fixed steps the next frame may run.
     pub max_steps: u32,
     /// The fractional steps behind `max_steps`: the budget's and what the last frame left.
-    allowed: f32,
+    pub allowed: f32,
     /// Whether the cap is below Bevy's, i.e. the simulation may run slower than real time.
     pub limiting: bool,
     /// Simulated time per real second, smoothed: below 1 the water runs in slow motion
@@ -142,20 +142,29 @@ fn whole_steps(steps: f32, limit: u32) -> u32 {
     (steps.floor().min(limit as f32) as u32).clamp(1, limit.max(1))
 }
 
+/// How far past its budget the carried fraction of a step may take a frame: 10%.
+pub const OVERRUN: f32 = 0.1;
+
 /// The steps the next frame may run, and the allowance they come from, when each frame's budget
 /// holds `budget_steps` (fractional) and the last frame, allowed `allowed` steps' worth, ran
 /// `ran`.
 ///
-/// Whole steps alone would waste the fraction: a budget of 1.94 steps (15.5 ms steps in 30 ms)
-/// ran one step a frame, 18.5 ms frames bringing 16.7 ms of steps at most, so the water fell
-/// behind with the window at 54 FPS. The unused fraction is carried instead, so frames run one
-/// or two steps and average the budget. A frame that ran less than it was allowed (it was not
-/// behind) carries less than one step, so no frame runs more than the budget's steps rounded up.
+/// Whole steps alone waste the fraction: a budget of 1.94 steps (15.5 ms steps in 30 ms) ran one
+/// step a frame, and 18.5 ms frames that bring 16.7 ms of steps at most fell behind for good
+/// (54 FPS, 57 steps a second on the device at res 200). The unused fraction is carried instead,
+/// so those frames run one or two steps, 1.94 on average. A frame may go past its budget by at
+/// most [`OVERRUN`] that way: a budget of 1.4 steps still runs one a frame, since two would make
+/// a frame 43% longer than the budget allows (at res 300 that ran 30 FPS with 48 ms frames among
+/// 24 ms ones, against a steady 41 FPS). A frame that ran less than it was allowed (it was not
+/// behind) carries less than one step.
 pub fn next_allowance(budget_steps: f32, allowed: f32, ran: u64, limit: u32) -> (u32, f32) {
     let carried = (allowed - ran as f32).clamp(0.0, 0.999);
     let carried = if carried.is_nan() { 0.0 } else { carried };
     let allowed = budget_steps + carried;
-    (whole_steps(allowed, limit), allowed)
+    let most = (budget_steps * (1.0 + OVERRUN))
+        .floor()
+        .max(budget_steps.floor());
+    (whole_steps(allowed.min(most), limit), allowed)
 }
 
 /// The virtual time the next frame may add so that it runs at most `max_steps` fixed steps of
@@ -424,21 +433,30 @@ mod tests {
             (may, allowed) = next_allowance(1.94, allowed, may as u64, 15);
         }
         assert!((193..=195).contains(&total), "{total} steps in 100 frames");
-        // 1.2 in the budget: 120 in 100 frames.
-        let (mut total, mut allowed) = (0u64, 1.2);
-        let mut may = 1;
+        // 4.95: four or five, 495.
+        let (mut total, mut allowed) = (0u64, 4.95);
+        let mut may = 4;
         for _ in 0..100 {
             total += may as u64;
-            (may, allowed) = next_allowance(1.2, allowed, may as u64, 15);
+            (may, allowed) = next_allowance(4.95, allowed, may as u64, 15);
         }
-        assert!((119..=121).contains(&total), "{total} steps in 100 frames");
+        assert!((494..=496).contains(&total), "{total} steps in 100 frames");
     }
 
     #[test]
-    fn a_frame_that_was_not_behind_carries_less_than_a_step() {
-        // Allowed 2.9, ran none (no backlog): the next frame may run the budget rounded up, 3,
-        // not 2.9 + 2.9.
-        assert_eq!(next_allowance(2.4, 2.9, 0, 15).0, 3);
+    fn the_carried_fraction_takes_no_frame_more_than_a_tenth_past_its_budget() {
+        // 1.4 steps: a second step would make the frame 43% longer than its budget, so one a
+        // frame, however much is carried.
+        let (mut may, mut allowed) = (1, 1.4);
+        for _ in 0..50 {
+            (may, allowed) = next_allowance(1.4, allowed, may as u64, 15);
+            assert_eq!(may, 1);
+        }
+        // 2.8 steps: three is 7% past the budget, allowed.
+        assert_eq!(next_allowance(2.8, 2.8, 2, 15).0, 3);
+        // A frame that was not behind (allowed 2.9, ran none): the next may run 2 on a budget of
+        // 2.4 (3 would be 25% past it), not 2.4 + 2.9.
+        assert_eq!(next_allowance(2.4, 2.9, 0, 15).0, 2);
         assert_eq!(next_allowance(0.5, 40.0, 0, 15).0, 1);
         // The cap and nonsense.
         assert_eq!(next_allowance(40.0, 0.0, 0, 15).0, 15);
