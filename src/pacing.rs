@@ -11,8 +11,10 @@
 //! the water moves in slow motion while the window stays responsive (106,908 particles on the
 //! H100 machine: 12.8 FPS at 12.8 steps/s, against 1.1 FPS at 17.2 steps/s unpaced); and when
 //! drawing itself is slow (lavapipe) physics still gets half of each frame, which keeps 25,752
-//! particles near real time (49 steps/s at 4.7 FPS). Only how much simulated time passes per
-//! frame changes: every step stays the same fixed step, so results do not depend on pacing.
+//! particles near real time (49 steps/s at 4.7 FPS; with the debt and carried fraction below,
+//! the panel read 60 steps/s at 4 FPS on the 2-core VM, 2026-12-22). Only how much simulated
+//! time passes per frame changes: every step stays the same fixed step, so results do not
+//! depend on pacing.
 //!
 //! A cap drops the time a long frame brings beyond its allowed steps. When the long frame was a
 //! spike (one step that needed many sub-steps) and the frames after it have room, that time is
