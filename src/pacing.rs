@@ -82,7 +82,7 @@ pub struct Pacing {
     /// Fixed steps the next frame may run.
     pub max_steps: u32,
     /// The fractional steps behind `max_steps`: the budget's and what the last frame left.
-    pub allowed: f32,
+    allowed: f32,
     /// Whether the cap is below Bevy's, i.e. the simulation may run slower than real time.
     pub limiting: bool,
     /// Simulated time per real second, smoothed: below 1 the water runs in slow motion
@@ -132,12 +132,6 @@ pub fn steps_in_budget(step_ms: f32, other_ms: f32, min_fps: f32) -> f32 {
     budget / step_ms.max(1e-3)
 }
 
-/// Fixed steps one frame may run: the whole steps of [`steps_in_budget`], at least one, at most
-/// `limit`.
-pub fn max_steps_per_frame(step_ms: f32, other_ms: f32, min_fps: f32, limit: u32) -> u32 {
-    whole_steps(steps_in_budget(step_ms, other_ms, min_fps), limit)
-}
-
 /// `steps` rounded down, at least one, at most `limit` (NaN: `limit`).
 fn whole_steps(steps: f32, limit: u32) -> u32 {
     let steps = if steps.is_nan() { f32::MAX } else { steps };
@@ -179,10 +173,15 @@ pub fn next_allowance(budget_steps: f32, allowed: f32, ran: u64, limit: u32) -> 
 /// three interleaved pairs at about 210 FPS (2026-12-22); pacing off runs 60.0. What is still
 /// lost goes on frames longer than three steps, where a step needed many sub-steps.
 pub fn paced_max_delta(dt: Duration, max_steps: u32, overstep: Duration) -> Duration {
-    let room = dt * (max_steps.max(1) + 1);
-    room.saturating_sub(overstep)
-        .saturating_sub(Duration::from_micros(1))
+    frame_room(dt, max_steps)
+        .saturating_sub(overstep)
         .max(dt * max_steps.max(1) / 2)
+}
+
+/// The most time a frame capped at `max_steps` may hand the fixed loop, its carried overstep
+/// included: less than `max_steps + 1` steps, so that it runs at most `max_steps`.
+fn frame_room(dt: Duration, max_steps: u32) -> Duration {
+    (dt * (max_steps.max(1) + 1)).saturating_sub(Duration::from_micros(1))
 }
 
 /// The virtual time a frame's clock update dropped: what the real delta brought beyond the cap,
@@ -206,10 +205,7 @@ pub fn repayment(
     overstep: Duration,
     delta: Duration,
 ) -> Duration {
-    let room = (dt * (max_steps.max(1) + 1))
-        .saturating_sub(Duration::from_micros(1))
-        .saturating_sub(overstep + delta);
-    debt.min(room)
+    debt.min(frame_room(dt, max_steps).saturating_sub(overstep + delta))
 }
 
 /// Smoothing of the measured times (weight of the newest sample).
@@ -318,6 +314,11 @@ fn finish_fixed_loop(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cap without a carried fraction: the whole steps of the budget.
+    fn max_steps_per_frame(step_ms: f32, other_ms: f32, min_fps: f32, limit: u32) -> u32 {
+        whole_steps(steps_in_budget(step_ms, other_ms, min_fps), limit)
+    }
 
     #[test]
     fn cheap_steps_catch_up_fully() {

@@ -18,12 +18,6 @@ fn my_turn() -> MutexGuard<'static, ()> {
     TURN.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-/// An app whose fixed step costs 10 ms of wall time and does nothing else, paced to protect
-/// `min_fps`.
-fn app_with_10_ms_steps(min_fps: f32) -> App {
-    app_with_steps_of(10, min_fps)
-}
-
 /// An app whose fixed step costs `ms` of wall time and does nothing else, paced to protect
 /// `min_fps`.
 fn app_with_steps_of(ms: u64, min_fps: f32) -> App {
@@ -40,6 +34,17 @@ fn app_with_steps_of(ms: u64, min_fps: f32) -> App {
             std::thread::sleep(Duration::from_millis(ms));
             clock.steps += 1;
         });
+    app
+}
+
+/// 10 ms steps at 100 FPS, which leaves 10 ms: one step a frame (two where tests beside this
+/// one stretch the rest of the frame, which physics may then match), after eight frames of
+/// 16 ms to measure the costs.
+fn one_step_a_frame() -> App {
+    let mut app = app_with_steps_of(10, 100.0);
+    for _ in 0..8 {
+        frame(&mut app, 16);
+    }
     app
 }
 
@@ -60,12 +65,7 @@ fn frame(app: &mut App, ms: u64) -> u64 {
 #[test]
 fn a_frame_spike_that_pacing_caps_is_run_on_the_frames_after_it() {
     let _turn = my_turn();
-    // 100 FPS leaves 10 ms: one step a frame (two where tests beside this one stretch the rest
-    // of the frame, which physics may then match).
-    let mut app = app_with_10_ms_steps(100.0);
-    for _ in 0..8 {
-        frame(&mut app, 16);
-    }
+    let mut app = one_step_a_frame();
     let dt = Duration::from_secs_f64(1.0 / 60.0);
     let cap = app.world().resource::<Pacing>().max_steps;
     let overstep = app.world().resource::<Time<Fixed>>().overstep();
@@ -104,10 +104,7 @@ fn a_frame_spike_that_pacing_caps_is_run_on_the_frames_after_it() {
 #[test]
 fn sustained_slow_motion_owes_no_more_than_the_debt_cap() {
     let _turn = my_turn();
-    let mut app = app_with_10_ms_steps(100.0);
-    for _ in 0..8 {
-        frame(&mut app, 16);
-    }
+    let mut app = one_step_a_frame();
     // Ten one-second frames: slow motion, the debt stays at its cap.
     for _ in 0..10 {
         assert!(frame(&mut app, 1000) >= 1);
