@@ -63,6 +63,7 @@ fn every_bad_run_flag_exits_2_and_names_the_flag() {
         (&["--flip-ratio", "NaN"], "--flip-ratio"),
         (&["--flip-ratio", "inf"], "--flip-ratio"),
         (&["--transfer", "sph"], "--transfer"),
+        (&["--advection", "rk4"], "--advection"),
         (&["--preconditioner", "ilu"], "--preconditioner"),
         (&["--slosh-mode", "wild"], "--slosh-mode"),
         (&["--slosh-period", "0"], "--slosh-period"),
@@ -287,6 +288,14 @@ fn max_cfl_and_separation_flags_change_the_run() {
         loose[1], default[1],
         "--separation-distance 0.9 changed nothing"
     );
+    // The tank's file chooses midpoint moves; `--advection` overrides it either way.
+    let euler = substeps(&["--advection", "euler"], "adv_euler.csv");
+    let midpoint = substeps(&["--advection", "midpoint"], "adv_midpoint.csv");
+    assert_eq!(
+        midpoint[1], default[1],
+        "the tank's own advection is the midpoint rule"
+    );
+    assert_ne!(euler[1], default[1], "--advection euler changed nothing");
 }
 
 #[test]

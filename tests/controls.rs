@@ -242,9 +242,11 @@ fn every_fluid_toggle_switched_live_keeps_the_water_finite_and_in_the_tank() {
     run_steps(&mut app, 20, 100);
     let count = particle_count(&mut app);
     let tank = app.world().resource::<FluidGrid>().0.tank;
-    let toggles: [(&str, Toggle); 12] = [
+    let toggles: [(&str, Toggle); 14] = [
         ("fluid solve off", |s| s.fluid_solve = false),
         ("fluid solve on", |s| s.fluid_solve = true),
+        ("Euler moves", |s| s.midpoint_advection = false),
+        ("midpoint moves", |s| s.midpoint_advection = true),
         ("collisions off", |s| s.collisions = false),
         ("collisions on", |s| s.collisions = true),
         ("APIC", |s| s.apic = true),

@@ -36,9 +36,18 @@ pub(super) struct Config {
     pub(super) settings: FluidSettings,
     pub(super) resolution: u32,
     pub(super) is_default: bool,
-    /// Where every scene puts the free surface (`Some(true)`: inside its cell), over what each
-    /// scene file chooses; `None` keeps the files' choices.
+    /// What every scene runs with over its file's choices.
+    pub(super) forced: Forced,
+}
+
+/// Settings a chart point forces on every scene over what each scene file chooses; `None`
+/// keeps the files' choices.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Forced {
+    /// Where the free surface goes (`Some(true)`: inside its cell).
     pub(super) surface: Option<bool>,
+    /// How particles move (`Some(true)`: the midpoint rule).
+    pub(super) midpoint: Option<bool>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -101,18 +110,24 @@ fn run_scene(
     steps: u64,
     keep_below: Option<f32>,
 ) -> Vec<StepDiagnostics> {
-    run_scene_with(settings, scene, resolution, steps, keep_below, None)
+    run_scene_with(
+        settings,
+        scene,
+        resolution,
+        steps,
+        keep_below,
+        Forced::default(),
+    )
 }
 
-/// [`run_scene`], with the free surface forced inside its cell or at the air cell's centre when
-/// `surface` says so.
+/// [`run_scene`], with the free surface and the particles' moves forced as `forced` says.
 fn run_scene_with(
     settings: &FluidSettings,
     scene: SceneKind,
     resolution: u32,
     steps: u64,
     keep_below: Option<f32>,
-    surface: Option<bool>,
+    forced: Forced,
 ) -> Vec<StepDiagnostics> {
     let slosh = SloshSettings {
         enabled: scene == SceneKind::Slosh,
@@ -127,10 +142,15 @@ fn run_scene_with(
     .expect("the built-in scenes load (tested)");
     // The point's transfer, not the scene file's.
     app.world_mut().resource_mut::<FluidSettings>().apic = settings.apic;
-    if let Some(sub_cell) = surface {
+    if let Some(sub_cell) = forced.surface {
         app.world_mut()
             .resource_mut::<FluidSettings>()
             .sub_cell_surface = sub_cell;
+    }
+    if let Some(midpoint) = forced.midpoint {
+        app.world_mut()
+            .resource_mut::<FluidSettings>()
+            .midpoint_advection = midpoint;
     }
     app.world_mut().run_schedule(FixedMain);
     if let Some(fraction) = keep_below {
@@ -221,7 +241,7 @@ fn timed_tank(c: &Config, sizes: &Sizes) -> Vec<StepDiagnostics> {
         c.resolution,
         sizes.warmup + sizes.timed,
         None,
-        c.surface,
+        c.forced,
     );
     tank.drain(..(sizes.warmup as usize).min(tank.len()));
     tank
@@ -236,7 +256,7 @@ fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
         small,
         (sizes.slosh_seconds * 60.0) as u64,
         None,
-        c.surface,
+        c.forced,
     );
     let v0 = slosh.first().map(|d| d.volume_ratio).unwrap_or(1.0);
     let still = run_scene_with(
@@ -245,7 +265,7 @@ fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
         small,
         (sizes.still_seconds * 60.0) as u64,
         None,
-        c.surface,
+        c.forced,
     );
     let dam = run_scene_with(
         &c.settings,
@@ -253,7 +273,7 @@ fn measure(c: &Config, sizes: &Sizes, reference_front: f32) -> Measured {
         (c.resolution * 64 / 100).max(16),
         30,
         None,
-        c.surface,
+        c.forced,
     );
     let front = dam.last().map(|d| d.front_x).unwrap_or(0.0);
     Measured {
@@ -280,7 +300,7 @@ fn configs(quick: bool) -> Vec<Config> {
         settings: d.clone(),
         resolution: 100,
         is_default: true,
-        surface: None,
+        forced: Forced::default(),
     }];
     let sor: &[u32] = if quick {
         &[20, 50]
@@ -298,7 +318,7 @@ fn configs(quick: bool) -> Vec<Config> {
             },
             resolution: 100,
             is_default: false,
-            surface: None,
+            forced: Forced::default(),
         });
     }
     let tols: &[f32] = if quick { &[1e-3] } else { &[1e-3, 1e-4, 1e-5] };
@@ -312,7 +332,7 @@ fn configs(quick: bool) -> Vec<Config> {
             },
             resolution: 100,
             is_default: false,
-            surface: None,
+            forced: Forced::default(),
         });
     }
     if !quick {
@@ -352,7 +372,7 @@ fn configs(quick: bool) -> Vec<Config> {
                 settings: s,
                 resolution: 100,
                 is_default: false,
-                surface: None,
+                forced: Forced::default(),
             });
         }
         for (label, cfl) in [("max CFL 1", 1.0), ("max CFL 2", 2.0)] {
@@ -365,7 +385,7 @@ fn configs(quick: bool) -> Vec<Config> {
                 },
                 resolution: 100,
                 is_default: false,
-                surface: None,
+                forced: Forced::default(),
             });
         }
     }
@@ -378,9 +398,27 @@ fn configs(quick: bool) -> Vec<Config> {
                 settings: d.clone(),
                 resolution: 100,
                 is_default: false,
-                surface: Some(sub_cell),
+                forced: Forced {
+                    surface: Some(sub_cell),
+                    ..Forced::default()
+                },
             });
         }
+    }
+    // How particles move, on every scene over the files' choices (the tank's is the midpoint
+    // rule, the others' Euler).
+    for (label, midpoint) in [("Euler moves", false), ("midpoint moves", true)] {
+        out.push(Config {
+            label: label.into(),
+            group: "advection",
+            settings: d.clone(),
+            resolution: 100,
+            is_default: false,
+            forced: Forced {
+                midpoint: Some(midpoint),
+                ..Forced::default()
+            },
+        });
     }
     let resolutions: &[u32] = if quick { &[50] } else { &[50, 200] };
     for &r in resolutions {
@@ -390,7 +428,7 @@ fn configs(quick: bool) -> Vec<Config> {
             settings: d.clone(),
             resolution: r,
             is_default: false,
-            surface: None,
+            forced: Forced::default(),
         });
     }
     out
@@ -679,7 +717,13 @@ mod tests {
         // The still scene's file asks for the sub-cell surface: forcing it changes nothing,
         // forcing the cell-centre surface changes the run.
         let d = FluidSettings::default();
-        let run = |surface| run_scene_with(&d, SceneKind::Still, 24, 30, None, surface);
+        let run = |surface| {
+            let forced = Forced {
+                surface,
+                ..Forced::default()
+            };
+            run_scene_with(&d, SceneKind::Still, 24, 30, None, forced)
+        };
         let speeds = |h: &[StepDiagnostics]| h.iter().map(|d| d.rms_speed).collect::<Vec<_>>();
         let (file, sub_cell, cell) = (run(None), run(Some(true)), run(Some(false)));
         assert_eq!(speeds(&file), speeds(&sub_cell));
@@ -691,6 +735,35 @@ mod tests {
             .map(|c| c.label)
             .collect();
         assert_eq!(labels, ["cell surface", "sub-cell surface"]);
+    }
+
+    #[test]
+    fn an_advection_point_forces_its_moves_on_every_scene() {
+        // The tank's file asks for midpoint moves: forcing them changes nothing, forcing Euler
+        // changes the run; the still scene's file asks for Euler, and forcing midpoint moves
+        // changes it.
+        let d = FluidSettings::default();
+        let run = |scene, midpoint| {
+            let forced = Forced {
+                midpoint,
+                ..Forced::default()
+            };
+            let h = run_scene_with(&d, scene, 24, 30, None, forced);
+            h.iter().map(|d| d.rms_speed).collect::<Vec<_>>()
+        };
+        let tank = run(SceneKind::Tank, None);
+        assert_eq!(tank, run(SceneKind::Tank, Some(true)));
+        assert_ne!(tank, run(SceneKind::Tank, Some(false)));
+        assert_ne!(
+            run(SceneKind::Still, None),
+            run(SceneKind::Still, Some(true))
+        );
+        let labels: Vec<String> = configs(true)
+            .into_iter()
+            .filter(|c| c.group == "advection")
+            .map(|c| c.label)
+            .collect();
+        assert_eq!(labels, ["Euler moves", "midpoint moves"]);
     }
 
     #[test]

@@ -243,6 +243,7 @@ fn group_colour(group: &str) -> RGBColor {
         "transfer" => RGBColor(44, 160, 44),
         "substeps" => RGBColor(148, 103, 189),
         "boundary" => RGBColor(140, 86, 75),
+        "advection" => RGBColor(227, 119, 194),
         _ => RGBColor(255, 127, 14),
     }
 }

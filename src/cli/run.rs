@@ -69,6 +69,9 @@ pub struct RunArgs {
     /// Grid-to-particle transfer (default: the scene file's `transfer`, else flip).
     #[arg(long, value_enum)]
     pub transfer: Option<TransferArg>,
+    /// How particles move over a sub-step (default: the scene file's `advection`, else euler).
+    #[arg(long, value_enum)]
+    pub advection: Option<AdvectionArg>,
     /// Where the pressure solve puts the free surface: inside its cell (ghost fluid) or at the
     /// air cell's centre (default: the scene file's `surface`).
     #[arg(long, value_enum)]
@@ -102,6 +105,15 @@ pub struct RunArgs {
     /// Fault injection for tests: write NaN into one particle's position before this step.
     #[arg(long, hide = true, value_name = "STEP")]
     pub inject_nan_at: Option<u64>,
+}
+
+/// `--advection`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AdvectionArg {
+    /// The midpoint rule through the grid velocity (second order).
+    Midpoint,
+    /// Forward Euler with each particle's own velocity (Müller's #18).
+    Euler,
 }
 
 /// `--surface`.
@@ -484,6 +496,11 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
     }
     if let Some(transfer) = args.transfer {
         app.world_mut().resource_mut::<FluidSettings>().apic = transfer == TransferArg::Apic;
+    }
+    if let Some(advection) = args.advection {
+        app.world_mut()
+            .resource_mut::<FluidSettings>()
+            .midpoint_advection = advection == AdvectionArg::Midpoint;
     }
     if let Some(d) = args.separation_distance {
         app.world_mut()

@@ -7,7 +7,7 @@ use super::{
 };
 use crate::scene_file::save::{SaveError, write_file};
 use crate::sim::scene_spec::{BodySpec, PaintedCells, ParticleSnapshot};
-use crate::sim::{SceneSpec, Slosh, SloshMode, Transfer};
+use crate::sim::{Advection, SceneSpec, Slosh, SloshMode, Transfer};
 use bevy::prelude::*;
 use std::path::PathBuf;
 
@@ -49,6 +49,7 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
         .map(|(i, j)| (i as u32, j as u32))
         .collect();
     let pressure = grid.grid.pressure.clone();
+    let flow = grid.splat.flow();
     let bodies = world
         .query::<&ObstacleBody>()
         .iter(world)
@@ -78,6 +79,11 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
         gravity,
         sub_cell_surface,
         transfer,
+        advection: if fluid.midpoint_advection {
+            Advection::Midpoint
+        } else {
+            Advection::Euler
+        },
         separation_distance: fluid.separation_distance,
         slosh: slosh.enabled.then_some(Slosh {
             mode: if slosh.switch {
@@ -109,6 +115,7 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
             velocities,
             affine,
             pressure,
+            flow,
         });
     }
     Some(spec)

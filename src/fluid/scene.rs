@@ -10,7 +10,7 @@ use super::{
 };
 use crate::scene_file::{SceneAsset, SceneDir, SceneLoadError, asset_path};
 use crate::sim::{
-    FluidState, SceneSpec, SloshMode, Transfer,
+    Advection, FluidState, SceneSpec, SloshMode, Transfer,
     scene::{MAX_RESOLUTION, MIN_RESOLUTION},
     scene_spec::GridLayout,
 };
@@ -158,6 +158,7 @@ fn receive_scene_file(
     fluid.gravity = spec.gravity;
     fluid.sub_cell_surface = spec.sub_cell_surface;
     fluid.apic = spec.transfer == Transfer::Apic;
+    fluid.midpoint_advection = spec.advection == Advection::Midpoint;
     fluid.separation_distance = spec.separation_distance;
     match spec.slosh {
         Some(s) => {
@@ -245,6 +246,9 @@ pub fn reload_scene(world: &mut World) {
     state.walls = scene.walls.clone();
     if scene.pressure.len() == state.grid.pressure.len() {
         state.grid.pressure.clone_from(&scene.pressure);
+    }
+    if !scene.flow.is_empty() {
+        state.splat.restore_flow(&state.grid, &scene.flow);
     }
     world.insert_resource(FluidGrid(state));
     world.insert_resource(SimClock {

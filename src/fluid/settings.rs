@@ -4,7 +4,7 @@
 //! with a message in [`FluidMessages`], never passed on to the solver.
 
 use crate::sim::{
-    self, FluidParams, Preconditioner, PressureSolver, SceneKind, SloshMode, Transfer,
+    self, Advection, FluidParams, Preconditioner, PressureSolver, SceneKind, SloshMode, Transfer,
 };
 use bevy::prelude::*;
 
@@ -17,6 +17,10 @@ pub struct FluidSettings {
     pub flip_ratio: f32,
     /// Use APIC (Jiang et al. 2015) instead of the PIC/FLIP blend. Default: `false`.
     pub apic: bool,
+    /// Move particles by the midpoint rule through the grid velocity instead of forward Euler
+    /// with their own velocity ([`sim::advection`]); a scene file sets it when it loads
+    /// (`advection`). Default: `false`.
+    pub midpoint_advection: bool,
     /// Use the fixed-iteration SOR solver instead of PCG. Default: `false` (PCG).
     pub use_sor: bool,
     /// Precondition PCG with MIC(0) instead of the multigrid V-cycle. Default: `false`.
@@ -60,6 +64,7 @@ impl Default for FluidSettings {
         Self {
             flip_ratio: p.flip_ratio,
             apic: false,
+            midpoint_advection: p.advection == Advection::Midpoint,
             use_sor: false,
             mic0: false,
             sor_iterations: p.sor_iterations,
@@ -133,6 +138,11 @@ impl FluidSettings {
                 Transfer::Apic
             } else {
                 Transfer::Flip
+            },
+            advection: if self.midpoint_advection {
+                Advection::Midpoint
+            } else {
+                Advection::Euler
             },
             solver: if self.use_sor {
                 PressureSolver::Sor

@@ -7,11 +7,14 @@
 //! Checks that need two keys at once (a box's corners, a body inside the tank) are made by
 //! [`SceneSpec::build`], whose errors name the key.
 
+use crate::sim::advection::Flow;
 use crate::sim::scene::{MAX_RESOLUTION, MIN_RESOLUTION};
 use crate::sim::scene_spec::{
     BodySpec, Packing, PaintedCells, ParticleSnapshot, TankLayout, WaterBox,
 };
-use crate::sim::{BodyKind, SceneSpec, Slosh, SloshMode, Transfer as SimTransfer};
+use crate::sim::{
+    Advection as SimAdvection, BodyKind, SceneSpec, Slosh, SloshMode, Transfer as SimTransfer,
+};
 use glam::{Mat2, Vec2};
 use serde::{Deserialize, Deserializer, Serialize, de::Error as _};
 use std::fmt;
@@ -128,6 +131,10 @@ pub struct SceneFile {
     /// Grid-to-particle transfer: `Flip` (the PIC/FLIP blend, default) or `Apic`.
     #[serde(default)]
     pub transfer: Transfer,
+    /// How particles move over a sub-step: `Euler` (default) or `Midpoint` (through the grid
+    /// velocity; see [`crate::sim::advection`]).
+    #[serde(default)]
+    pub advection: Advection,
     /// Distance, in particle diameters from 0.5 to 1, below which particle separation pushes a
     /// pair apart (default 1, Müller #18's; see
     /// [`FluidParams::separation_distance`](crate::sim::FluidParams::separation_distance)).
@@ -160,6 +167,16 @@ pub enum Surface {
     Cell,
     /// Inside its cell, where the density falls to half (ghost fluid).
     SubCell,
+}
+
+/// How particles move, see [`SimAdvection`].
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum Advection {
+    /// Forward Euler with each particle's own velocity.
+    #[default]
+    Euler,
+    /// The midpoint rule through the grid velocity.
+    Midpoint,
 }
 
 /// Grid-to-particle transfer, see [`SimTransfer`].
@@ -304,6 +321,21 @@ pub struct Snapshot {
     /// Pressure per cell, the next solve's start (empty: zero).
     #[serde(default)]
     pub pressure: Vec<f32>,
+    /// The grid velocity the next sub-step's midpoint moves read (absent: none).
+    #[serde(default)]
+    pub flow: Option<FlowFile>,
+}
+
+/// A snapshot's grid velocity ([`crate::sim::advection::Flow`]), one value per cell each.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FlowFile {
+    /// Velocity on each cell's left face, m/s.
+    pub u: Vec<f32>,
+    /// Velocity on each cell's bottom face, m/s.
+    pub v: Vec<f32>,
+    /// Which of the two faces is known: bit 0 for `u`, bit 1 for `v`.
+    pub known: Vec<u8>,
 }
 
 /// A file that could not be read: where, and what was expected.
@@ -416,6 +448,10 @@ impl From<SceneFile> for SceneSpec {
                 Transfer::Flip => SimTransfer::Flip,
                 Transfer::Apic => SimTransfer::Apic,
             },
+            advection: match f.advection {
+                Advection::Euler => SimAdvection::Euler,
+                Advection::Midpoint => SimAdvection::Midpoint,
+            },
             separation_distance: f.separation_distance,
             snapshot: f.snapshot.map(|s| ParticleSnapshot {
                 resolution: s.resolution,
@@ -425,6 +461,11 @@ impl From<SceneFile> for SceneSpec {
                 velocities: s.velocities.into_iter().map(v).collect(),
                 affine: s.affine.iter().map(Mat2::from_cols_array).collect(),
                 pressure: s.pressure,
+                flow: s.flow.map_or_else(Flow::default, |f| Flow {
+                    u: f.u,
+                    v: f.v,
+                    known: f.known,
+                }),
             }),
         }
     }
@@ -496,6 +537,10 @@ impl From<&SceneSpec> for SceneFile {
                 SimTransfer::Flip => Transfer::Flip,
                 SimTransfer::Apic => Transfer::Apic,
             },
+            advection: match s.advection {
+                SimAdvection::Euler => Advection::Euler,
+                SimAdvection::Midpoint => Advection::Midpoint,
+            },
             separation_distance: s.separation_distance,
             snapshot: s.snapshot.as_ref().map(|p| Snapshot {
                 resolution: p.resolution,
@@ -509,6 +554,11 @@ impl From<&SceneSpec> for SceneFile {
                     p.affine.iter().map(|m| m.to_cols_array()).collect()
                 },
                 pressure: p.pressure.clone(),
+                flow: (!p.flow.is_empty()).then(|| FlowFile {
+                    u: p.flow.u.clone(),
+                    v: p.flow.v.clone(),
+                    known: p.flow.known.clone(),
+                }),
             }),
         }
     }

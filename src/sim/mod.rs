@@ -40,6 +40,7 @@
 //! - With the grid solve off (a comparison mode), water is a granular pile held up by two
 //!   separation passes; it jitters at about `g·dt` instead of resting.
 
+pub mod advection;
 pub mod bodies;
 pub mod boundary;
 pub mod cfl;
@@ -76,7 +77,7 @@ pub(crate) mod test_scenes;
 pub use boundary::{BodyKind, Obstacle, Tank};
 pub use diagnostics::{CSV_HEADER, StageTimes, StepDiagnostics};
 pub use grid::{CellType, MacGrid};
-pub use params::{FluidParams, ParamError, Preconditioner, PressureSolver, Transfer};
+pub use params::{Advection, FluidParams, ParamError, Preconditioner, PressureSolver, Transfer};
 pub use particle_hash::ParticleHash;
 pub use pressure::{PressureWorkspace, ProjectionStats};
 pub use scene::{Scene, SceneKind, Slosh, SloshMode};

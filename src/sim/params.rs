@@ -29,6 +29,19 @@ pub enum Transfer {
     Apic,
 }
 
+/// How the particles move over a sub-step ([`super::advection`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Advection {
+    /// Forward Euler with each particle's own velocity, `x += v·dt` (Müller's #18): first order
+    /// in time, so a particle on a curved path drifts off it by `O(dt²)` a sub-step.
+    #[default]
+    Euler,
+    /// The midpoint rule through the last projection's grid velocity: half a sub-step with the
+    /// particle's own velocity to the midpoint, then the whole sub-step with the divergence-free
+    /// grid velocity there. Second order in time, one grid sample per particle.
+    Midpoint,
+}
+
 /// The linear solver behind the pressure projection.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum PressureSolver {
@@ -62,6 +75,10 @@ pub struct FluidParams {
     pub flip_ratio: f32,
     /// Grid-to-particle transfer. Default: [`Transfer::Flip`].
     pub transfer: Transfer,
+    /// How particles move over a sub-step. [`Advection::Midpoint`] keeps the tank's volume and
+    /// a sloshing wave's amplitude better than Euler, but lets still water settle less (see
+    /// [`super::advection`]); scene files choose it (`advection`). Default: [`Advection::Euler`].
+    pub advection: Advection,
     /// Pressure solver. Default: [`PressureSolver::Pcg`].
     pub solver: PressureSolver,
     /// Fixed iteration count for [`PressureSolver::Sor`]; more iterations, less divergence.
@@ -122,6 +139,7 @@ impl Default for FluidParams {
             gravity: Vec2::new(0.0, -STANDARD_GRAVITY),
             flip_ratio: 0.9,
             transfer: Transfer::Flip,
+            advection: Advection::Euler,
             solver: PressureSolver::Pcg,
             sor_iterations: 50,
             over_relaxation: 1.9,

@@ -327,11 +327,27 @@ fn stability_matrix_keeps_defaults_bounded_and_flags_bad_settings() {
         sor20.div_rms,
         defaults.div_rms
     );
+    // The tank moves its particles by the midpoint rule, which holds the volume without drift
+    // compensation: switched off, the lowest volume is within half a percent of the defaults'.
     let no_drift = row(StabilityCase::NoDrift);
     assert!(
-        no_drift.volume.0 < defaults.volume.0 - 0.01,
+        no_drift.volume.0 > defaults.volume.0 - 0.005,
         "drift off: volume {:?} vs {:?}",
         no_drift.volume,
         defaults.volume
+    );
+    // With Euler moves it is a bad setting, and the volume shows it.
+    let euler = || {
+        let mut spec = super::test_scenes::spec(SceneKind::Tank);
+        spec.advection = Advection::Euler;
+        spec.build(Some(40)).unwrap()
+    };
+    let euler_defaults = run_case(StabilityCase::Defaults, euler(), 10.0);
+    let euler_no_drift = run_case(StabilityCase::NoDrift, euler(), 10.0);
+    assert!(
+        euler_no_drift.volume.0 < euler_defaults.volume.0 - 0.01,
+        "Euler, drift off: volume {:?} vs {:?}",
+        euler_no_drift.volume,
+        euler_defaults.volume
     );
 }

@@ -180,6 +180,8 @@ pub struct Scene {
     pub affine: Vec<Mat2>,
     /// Pressure the first solve starts from (empty: zero).
     pub pressure: Vec<f32>,
+    /// Grid velocity the first sub-step's midpoint moves read (empty: none).
+    pub flow: super::advection::Flow,
     /// Simulated time at the start, s (non-zero when resumed).
     pub time: f64,
     /// Steps taken at the start.

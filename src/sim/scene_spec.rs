@@ -13,8 +13,9 @@
 //! domain, walls included, the grid has `⌊size/h⌋ + 1` cells, and positions are measured from
 //! the domain's outer corner.
 
+use super::advection::Flow;
 use super::scene::{MAX_RESOLUTION, MIN_RESOLUTION, RADIUS_PER_CELL, Scene, Slosh, hex_block};
-use super::{BodyKind, FluidParams, Obstacle, Transfer, Walls};
+use super::{Advection, BodyKind, FluidParams, Obstacle, Transfer, Walls};
 use glam::{Mat2, Vec2};
 use std::fmt;
 
@@ -96,6 +97,9 @@ pub struct ParticleSnapshot {
     pub affine: Vec<Mat2>,
     /// The pressure the next solve starts from, one value per cell (empty: zero).
     pub pressure: Vec<f32>,
+    /// The grid velocity the next sub-step's midpoint moves read (empty: none, so the first
+    /// sub-step moves by Euler).
+    pub flow: Flow,
 }
 
 /// A scene as data.
@@ -125,6 +129,8 @@ pub struct SceneSpec {
     pub sub_cell_surface: bool,
     /// Grid-to-particle transfer the scene is meant to run with.
     pub transfer: Transfer,
+    /// How the scene's particles move over a sub-step.
+    pub advection: Advection,
     /// [`FluidParams::separation_distance`] the scene is meant to run with.
     pub separation_distance: f32,
     /// Saved particles; when present they replace the water boxes.
@@ -195,6 +201,7 @@ impl SceneSpec {
             slosh: None,
             sub_cell_surface: false,
             transfer: Transfer::Flip,
+            advection: Advection::Euler,
             separation_distance: 1.0,
             snapshot: None,
         }
@@ -287,6 +294,7 @@ impl SceneSpec {
             velocities: Vec::new(),
             affine: Vec::new(),
             pressure: Vec::new(),
+            flow: Flow::default(),
             time: 0.0,
             steps: 0,
             obstacles,
@@ -295,6 +303,7 @@ impl SceneSpec {
                 gravity: Vec2::new(0.0, -self.gravity),
                 sub_cell_surface: self.sub_cell_surface,
                 transfer: self.transfer,
+                advection: self.advection,
                 separation_distance: self.separation_distance,
                 ..FluidParams::default()
             },
@@ -499,6 +508,26 @@ impl SceneSpec {
         if let Some(k) = snap.pressure.iter().position(|p| !p.is_finite()) {
             return fail(format!("snapshot.pressure[{k}]"), "not finite");
         }
+        let flow = &snap.flow;
+        let lengths = [flow.u.len(), flow.v.len(), flow.known.len()];
+        if !(lengths == [0; 3] || lengths == [cells; 3]) {
+            return fail(
+                "snapshot.flow",
+                format!(
+                    "{} u, {} v and {} known values for {cells} cells (or none)",
+                    lengths[0], lengths[1], lengths[2]
+                ),
+            );
+        }
+        if let Some(k) = flow.u.iter().chain(&flow.v).position(|x| !x.is_finite()) {
+            return fail(format!("snapshot.flow value {k}"), "not finite");
+        }
+        if let Some(k) = flow.known.iter().position(|&b| b > 3) {
+            return fail(
+                format!("snapshot.flow.known[{k}]"),
+                "not one of 0, 1, 2 or 3",
+            );
+        }
         scene.positions = snap.positions.clone();
         scene.velocities = snap.velocities.clone();
         scene.affine = if snap.affine.is_empty() {
@@ -507,6 +536,7 @@ impl SceneSpec {
             snap.affine.clone()
         };
         scene.pressure = snap.pressure.clone();
+        scene.flow = snap.flow.clone();
         scene.time = snap.time.max(0.0);
         scene.steps = snap.steps;
         Ok(())
@@ -527,4 +557,54 @@ pub fn muller_block(min: Vec2, max: Vec2, h: f32, r: f32) -> Vec<Vec2> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{SceneKind, test_scenes};
+
+    /// The tank at res 20 resumed from one resting particle and `flow`.
+    fn resumed(flow: Flow) -> Result<Scene, SceneError> {
+        let mut spec = test_scenes::spec(SceneKind::Tank);
+        let fresh = spec.build(Some(20)).expect("builds");
+        spec.snapshot = Some(ParticleSnapshot {
+            resolution: 20,
+            time: 1.0,
+            steps: 60,
+            positions: vec![fresh.positions[0]],
+            velocities: vec![Vec2::ZERO],
+            affine: Vec::new(),
+            pressure: Vec::new(),
+            flow,
+        });
+        spec.build(Some(20))
+    }
+
+    #[test]
+    fn a_snapshots_flow_must_cover_every_cell_with_finite_velocities_and_known_flags() {
+        let cells = {
+            let s = test_scenes::spec(SceneKind::Tank).build(Some(20)).unwrap();
+            s.cells.0 * s.cells.1
+        };
+        let good = Flow {
+            u: vec![0.5; cells],
+            v: vec![-0.25; cells],
+            known: vec![3; cells],
+        };
+        assert_eq!(resumed(good.clone()).expect("resumes").flow, good);
+        assert!(resumed(Flow::default()).expect("resumes").flow.is_empty());
+        let short = Flow {
+            known: vec![3; cells - 1],
+            ..good.clone()
+        };
+        assert_eq!(resumed(short).unwrap_err().key, "snapshot.flow");
+        let mut nan = good.clone();
+        nan.v[7] = f32::NAN;
+        let err = resumed(nan).unwrap_err();
+        assert_eq!(err.key, format!("snapshot.flow value {}", cells + 7));
+        let mut flags = good;
+        flags.known[5] = 4;
+        assert_eq!(resumed(flags).unwrap_err().key, "snapshot.flow.known[5]");
+    }
 }

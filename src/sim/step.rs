@@ -9,11 +9,12 @@
 //! [`Simulation`](super::Simulation) runs the same functions in the same order for headless use.
 //! Results never depend on the executor.
 
-use super::parallel::{Executor, chunk_bounds, for_chunks2, map_chunks2, map_ranges};
+use super::parallel::{Executor, chunk_bounds, map_chunks2, map_ranges};
 use super::transfer::SplatBuffers;
 use super::{
-    FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats, Tank, Walls,
-    bodies, boundary, cfl, density, particle_hash, pressure, separation, transfer,
+    Advection, FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats,
+    Tank, Walls, advection, bodies, boundary, cfl, density, particle_hash, pressure, separation,
+    transfer,
 };
 use glam::{Mat2, Vec2};
 
@@ -149,6 +150,11 @@ fn plan_map<R: Send + Default>(
 /// Stage 1: advection with the last projected velocity, then gravity; obstacles and bodies move
 /// by their velocity ([`bodies::advance`]).
 ///
+/// [`FluidParams::advection`] picks the rule ([`advection`]): forward Euler with each
+/// particle's own velocity, or the midpoint rule through the grid velocity the last gather
+/// packed (Euler for the first sub-step after a load without a saved flow or a switch of the
+/// grid solve).
+///
 /// Advecting *before* adding gravity matters: the velocity a particle holds here came out of the
 /// last projection and is divergence-free, whereas `v + g·dt` is not. Müller's #18 demo adds
 /// gravity first and so sinks every particle by `g·dt²` per step, which its particle separation and
@@ -173,14 +179,25 @@ pub fn integrate(
         state.start_positions.extend_from_slice(positions);
     }
     if params.fluid_solve {
-        for_chunks2(exec, positions, velocities, |_, pos, vel| {
-            for (p, v) in pos.iter_mut().zip(vel.iter_mut()) {
-                *p += *v * dt;
-                *v += dv;
-            }
-        });
+        let faces = &state.splat;
+        if params.advection == Advection::Midpoint && faces.has_packed_faces(&state.grid) {
+            advection::advect_midpoint(
+                &state.grid,
+                faces,
+                state.tank,
+                positions,
+                velocities,
+                dt,
+                dv,
+                exec,
+            );
+        } else {
+            advection::advect_euler(positions, velocities, dt, dv, exec);
+        }
     } else {
-        // No projection to stay consistent with: plain symplectic Euler.
+        // No projection to stay consistent with: plain symplectic Euler. The gather does not
+        // run either, so its packed faces would be stale when the solve comes back on.
+        state.splat.clear_packed_faces();
         state.start_positions.extend_from_slice(positions);
         for (p, v) in positions.iter_mut().zip(velocities.iter_mut()) {
             *v += dv;

@@ -5,7 +5,7 @@
 //! cannot drift apart.
 
 use super::scene_spec::{BodySpec, Packing, SceneSpec, TankLayout, WaterBox};
-use super::{BodyKind, SceneKind, Simulation, Slosh, Transfer};
+use super::{Advection, BodyKind, SceneKind, Simulation, Slosh, Transfer};
 use glam::Vec2;
 
 /// The spec `assets/scenes/<kind>.ron` holds.
@@ -24,6 +24,7 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
                 kind: BodyKind::Draggable,
                 velocity: Vec2::ZERO,
             }],
+            advection: Advection::Midpoint,
             ..SceneSpec::open_tank("tank", Vec2::new(5.377, 3.0), 100, Vec2::ZERO)
         },
         SceneKind::DamBreak => SceneSpec {

@@ -403,6 +403,81 @@ unsafe fn gather_avx2(
     }
 }
 
+/// Replaces each of the longest multiple of eight entries of `out` with the grid velocity at
+/// the matching point of `points`, as the portable `SplatBuffers::grid_velocity` samples it
+/// (a component without a known face keeps `out`'s), and returns how many that was: zero where
+/// the CPU lacks AVX2.
+pub(super) fn sample(
+    grid: &MacGrid,
+    faces: (&[[f32; 3]], &[[f32; 3]]),
+    points: &[Vec2],
+    out: &mut [Vec2],
+) -> usize {
+    if !gathers_here(grid, faces) {
+        return 0;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        let n = points.len().min(out.len()) / 8 * 8;
+        // SAFETY: the CPU has AVX2 and both face arrays hold a record for every cell of the
+        // grid (checked above), which is all the kernel indexes.
+        unsafe { sample_avx2(grid, faces, &points[..n], &mut out[..n]) };
+        n
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (points, out);
+        0
+    }
+}
+
+/// The kernel of [`sample`]: the PIC part of [`gather_avx2`], eight points at a time.
+///
+/// # Safety
+/// The CPU must have AVX2, and both face arrays must hold a record for each of the grid's cells.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sample_avx2(
+    grid: &MacGrid,
+    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    points: &[Vec2],
+    out: &mut [Vec2],
+) {
+    use std::arch::x86_64::*;
+    let (nx, ny) = (grid.nx as i32, grid.ny as i32);
+    let (uf, vf) = (
+        u_faces.as_ptr() as *const f32,
+        v_faces.as_ptr() as *const f32,
+    );
+    let inv = _mm256_set1_ps(grid.inv_cell_size);
+    let half = _mm256_set1_ps(0.5);
+    let zero = _mm256_setzero_ps();
+    let pic = |old: __m256, [known, value, _]: [__m256; 3]| {
+        let new = _mm256_div_ps(value, known);
+        _mm256_blendv_ps(old, new, _mm256_cmp_ps::<_CMP_GT_OQ>(known, zero))
+    };
+    for (p8, o8) in points.chunks_exact(8).zip(out.chunks_exact_mut(8)) {
+        let (gx, gy) = load8(p8, inv);
+        let (mut u, mut v) = ([0.0f32; 8], [0.0f32; 8]);
+        for k in 0..8 {
+            (u[k], v[k]) = (o8[k].x, o8[k].y);
+        }
+        // SAFETY: AVX2 and the face arrays' size are this function's own contract; the loads
+        // and stores are of eight floats from and to local arrays of eight.
+        unsafe {
+            let su = component(uf, gx, _mm256_sub_ps(gy, half), nx, ny);
+            let sv = component(vf, _mm256_sub_ps(gx, half), gy, nx, ny);
+            let nu = pic(_mm256_loadu_ps(u.as_ptr()), su);
+            let nv = pic(_mm256_loadu_ps(v.as_ptr()), sv);
+            _mm256_storeu_ps(u.as_mut_ptr(), nu);
+            _mm256_storeu_ps(v.as_mut_ptr(), nv);
+        }
+        for k in 0..8 {
+            o8[k] = Vec2::new(u[k], v[k]);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::stencils;
@@ -410,6 +485,62 @@ mod tests {
     use super::*;
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn avx2_grid_velocity_samples_match_the_portable_ones_bit_for_bit() {
+        let grid = MacGrid::new(181, 101, 0.03);
+        let mut rng = StdRng::seed_from_u64(11);
+        let n = grid.nx * grid.ny;
+        // A third of the faces unknown, so that some points keep their fallback's components.
+        let record = |rng: &mut StdRng| match rng.random_range(0..3) {
+            0 => [0.0, 0.0, 0.0],
+            _ => [
+                1.0,
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-0.5..0.5),
+            ],
+        };
+        let buffers = super::super::SplatBuffers {
+            u_faces: (0..n).map(|_| record(&mut rng)).collect(),
+            v_faces: (0..n).map(|_| record(&mut rng)).collect(),
+            ..Default::default()
+        };
+        let size = Vec2::new(grid.nx as f32, grid.ny as f32) * grid.cell_size;
+        let mut points: Vec<Vec2> = (0..20_005)
+            .map(|_| Vec2::new(rng.random_range(0.0..size.x), rng.random_range(0.0..size.y)))
+            .collect();
+        points.extend([Vec2::ZERO, size, Vec2::new(0.03 * 7.0, 0.03 * 9.5)]);
+        let fallback: Vec<Vec2> = points
+            .iter()
+            .map(|_| Vec2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)))
+            .collect();
+        let mut fast = fallback.clone();
+        buffers.grid_velocities(&grid, &points, &mut fast);
+        let slow: Vec<Vec2> = points
+            .iter()
+            .zip(&fallback)
+            .map(|(&p, &f)| buffers.grid_velocity(&grid, p, f))
+            .collect();
+        let bits = |v: &[Vec2]| -> Vec<[u32; 2]> {
+            v.iter().map(|v| [v.x.to_bits(), v.y.to_bits()]).collect()
+        };
+        assert_eq!(bits(&fast), bits(&slow));
+        assert!(
+            fast.iter().zip(&fallback).any(|(a, b)| a.x == b.x),
+            "some kept a fallback"
+        );
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let mut out = fallback.clone();
+            let done = sample(
+                &grid,
+                (&buffers.u_faces, &buffers.v_faces),
+                &points,
+                &mut out,
+            );
+            assert_eq!(done, points.len() / 8 * 8, "the AVX2 kernel ran");
+        }
+    }
 
     #[test]
     fn avx2_gather_matches_the_portable_loop_bit_for_bit() {

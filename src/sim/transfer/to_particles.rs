@@ -1,6 +1,7 @@
 //! Grid to particles: the PIC/FLIP blend and the APIC gather, both from packed face records
 //! and both with an AVX2 kernel where the CPU has one ([`super::avx2`]).
 
+use super::super::advection::Flow;
 use super::super::parallel::{CHUNKS, Executor, Job, chunk_bounds, split_at_bounds};
 use super::super::{CellType, MacGrid, Transfer};
 use super::{SplatBuffers, avx2, bilinear};
@@ -211,5 +212,84 @@ pub(super) fn gather_apic_portable(
             vel.y = value;
             c.y_axis = gradient;
         }
+    }
+}
+
+impl SplatBuffers {
+    /// Whether the faces the last gather packed belong to `grid` (a grid of the same size):
+    /// false before the first gather and after a resize.
+    pub fn has_packed_faces(&self, grid: &MacGrid) -> bool {
+        self.u_faces.len() == grid.len() && self.v_faces.len() == grid.len()
+    }
+
+    /// Forgets the packed faces, so that the next sub-step moves its particles by Euler: for a
+    /// sub-step that runs no gather, after which they would be stale.
+    pub fn clear_packed_faces(&mut self) {
+        self.u_faces.clear();
+        self.v_faces.clear();
+    }
+
+    /// The packed faces' velocities and known flags ([`Flow`]; empty before the first gather),
+    /// for a snapshot.
+    pub fn flow(&self) -> Flow {
+        if self.u_faces.len() != self.v_faces.len() {
+            return Flow::default();
+        }
+        let mut flow = Flow::default();
+        for (u, v) in self.u_faces.iter().zip(&self.v_faces) {
+            flow.u.push(u[1]);
+            flow.v.push(v[1]);
+            flow.known
+                .push((u[0] > 0.0) as u8 | ((v[0] > 0.0) as u8) << 1);
+        }
+        flow
+    }
+
+    /// Packs `flow` as the gather would have (with no change on any face: only the gather
+    /// reads that, and it packs its own first). A flow that does not fit `grid` leaves nothing
+    /// packed, so the next sub-step moves its particles by Euler.
+    pub fn restore_flow(&mut self, grid: &MacGrid, flow: &Flow) {
+        self.u_faces.clear();
+        self.v_faces.clear();
+        let n = grid.len();
+        if flow.u.len() != n || flow.v.len() != n || flow.known.len() != n {
+            return;
+        }
+        for ((&u, &v), &k) in flow.u.iter().zip(&flow.v).zip(&flow.known) {
+            let record = |bit: u8, x: f32| {
+                if k & bit != 0 {
+                    [1.0, x, 0.0]
+                } else {
+                    [0.0; 3]
+                }
+            };
+            self.u_faces.push(record(1, u));
+            self.v_faces.push(record(2, v));
+        }
+    }
+
+    /// The grid velocity at each of `points` as the last gather saw it, written over `out`:
+    /// each component interpolated bilinearly over its known faces and renormalised, as the PIC
+    /// part of the gather is; a component without a known face around its point keeps `out`'s.
+    /// Eight points at a time with AVX2 where the CPU has it (the same bits). Needs
+    /// [`Self::has_packed_faces`].
+    pub fn grid_velocities(&self, grid: &MacGrid, points: &[Vec2], out: &mut [Vec2]) {
+        let faces = (&self.u_faces[..], &self.v_faces[..]);
+        let done = avx2::sample(grid, faces, points, out);
+        for (&p, o) in points[done..].iter().zip(&mut out[done..]) {
+            *o = self.grid_velocity(grid, p, *o);
+        }
+    }
+
+    /// [`Self::grid_velocities`] of one point, `fallback` for a component without a known face.
+    #[inline]
+    pub fn grid_velocity(&self, grid: &MacGrid, p: Vec2, fallback: Vec2) -> Vec2 {
+        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+        let (cu, wu) = bilinear(grid, gx, gy - 0.5);
+        let (cv, wv) = bilinear(grid, gx - 0.5, gy);
+        Vec2::new(
+            gather_faces(&self.u_faces, cu, grid.nx, wu).map_or(fallback.x, |(u, _)| u),
+            gather_faces(&self.v_faces, cv, grid.nx, wv).map_or(fallback.y, |(v, _)| v),
+        )
     }
 }
