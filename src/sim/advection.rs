@@ -8,7 +8,7 @@
 //! into each other and the water compresses until separation and drift compensation undo it.
 //!
 //! Zhu & Bridson (*Animating sand as a fluid*, 2005) and Bridson (*Fluid Simulation for
-//! Computer Graphics*, §7.2) instead move FLIP particles through the grid's divergence-free
+//! Computer Graphics*, ch. 7) instead move FLIP particles through the grid's divergence-free
 //! velocity field with a second-order Runge–Kutta rule. Here it is the midpoint rule with one
 //! grid sample a particle: half a sub-step with the particle's own velocity to the midpoint,
 //! then the whole sub-step with the grid velocity at the midpoint, sampled from the faces the
@@ -17,10 +17,12 @@
 //! so this is exactly the midpoint rule through the grid field; with PIC/FLIP the half step
 //! uses the particle's FLIP velocity, which differs from the grid's by the FLIP detail.
 //!
-//! Measured with `flipbox bench --quick` (2026-12-24, this project's 2-core VM): the sloshing
-//! wave at res 50 with APIC kept 63% of its amplitude after five periods with Euler and 83%
-//! with the midpoint rule (16 runs each); the tank at res 200 kept 99.66% of its volume on
-//! average over 240 steps instead of 99.34%, and its remaining divergence fell by a quarter.
+//! Measured (2026-12-24, this project's 2-core VM; README, "Midpoint moves"): the tank at
+//! res 200 kept 99.65% of its volume on average over 240 steps instead of 99.34%, with 30% less
+//! divergence left and one solver iteration fewer a step, for 0.5–0.7 ms a step; the sloshing
+//! wave at res 50 with APIC kept 83% of its amplitude after five periods instead of 63% (16
+//! runs each). It also damps less where damping is wanted: still water at the slosh scene's
+//! settings moved at 5.6e-4 m/s instead of under 5e-4, so only the tank's scene file chooses it.
 //!
 //! Each particle moves alone, so the chunks run in parallel with the same result on any
 //! executor.
