@@ -340,7 +340,7 @@ pub(super) fn resting_rms(
     slosh: Option<SloshSettings>,
 ) -> Result<f32, String> {
     let h = history(kind, resolution, settings, slosh, STILL_STEPS as u64)?;
-    Ok(super::bench::mean(&h[STILL_STEPS / 2..], |d| d.rms_speed))
+    Ok(super::points::mean(&h[STILL_STEPS / 2..], |d| d.rms_speed))
 }
 
 /// Measures every resolution with every treatment.

@@ -5,7 +5,7 @@
 //! overlap neither each other nor a point ([`LabelPlacer`]), with a leader line when a label had
 //! to move away from its point.
 
-use super::bench::{Config, Measured};
+use super::points::{Config, Measured};
 use crate::sim::StageTimes;
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -5,6 +5,7 @@ mod accuracy;
 pub mod bench;
 mod charts;
 pub mod figures;
+mod points;
 pub mod run;
 pub mod scaling;
 

@@ -53,7 +53,7 @@ fn median_step_ms(csv: &str) -> Option<f32> {
         .skip(20)
         .filter_map(|l| l.split(',').nth(col)?.parse().ok())
         .collect();
-    super::bench::upper_median(v)
+    super::points::upper_median(v)
 }
 
 /// Reads the "mean ms per stage: integrate 0.06, sort 0.52, …" line of a run summary.
