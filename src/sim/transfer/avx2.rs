@@ -353,19 +353,12 @@ fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 
 #[target_feature(enable = "avx2")]
 unsafe fn gather_avx2(
     grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[[f32; 3]], &[[f32; 3]]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     flip_ratio: f32,
 ) {
     use std::arch::x86_64::*;
-    let (nx, ny) = (grid.nx as i32, grid.ny as i32);
-    let (uf, vf) = (
-        u_faces.as_ptr() as *const f32,
-        v_faces.as_ptr() as *const f32,
-    );
-    let inv = _mm256_set1_ps(grid.inv_cell_size);
-    let half = _mm256_set1_ps(0.5);
     let zero = _mm256_setzero_ps();
     let (keep, take) = (_mm256_set1_ps(1.0 - flip_ratio), _mm256_set1_ps(flip_ratio));
     let blend = |vel: __m256, [known, value, delta]: [__m256; 3]| {
@@ -378,10 +371,34 @@ unsafe fn gather_avx2(
         // Where no face around the particle is known, it keeps its own velocity.
         _mm256_blendv_ps(vel, new, _mm256_cmp_ps::<_CMP_GT_OQ>(known, zero))
     };
-    for (p8, v8) in positions
-        .chunks_exact(8)
-        .zip(velocities.chunks_exact_mut(8))
-    {
+    // SAFETY: this function's own contract.
+    unsafe { each_eight(grid, faces, positions, velocities, blend) };
+}
+
+/// The loop of both gathers: for each eight `points`, each velocity component's face sums at
+/// them (`[known, value, change]`, as the portable `gather_faces` sums them) and the entry's
+/// component as it was go through `f`, which gives the new one.
+///
+/// # Safety
+/// The CPU must have AVX2, and both face arrays must hold a record for each of the grid's cells.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn each_eight(
+    grid: &MacGrid,
+    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    points: &[Vec2],
+    values: &mut [Vec2],
+    f: impl Fn(std::arch::x86_64::__m256, [std::arch::x86_64::__m256; 3]) -> std::arch::x86_64::__m256,
+) {
+    use std::arch::x86_64::*;
+    let (nx, ny) = (grid.nx as i32, grid.ny as i32);
+    let (uf, vf) = (
+        u_faces.as_ptr() as *const f32,
+        v_faces.as_ptr() as *const f32,
+    );
+    let inv = _mm256_set1_ps(grid.inv_cell_size);
+    let half = _mm256_set1_ps(0.5);
+    for (p8, v8) in points.chunks_exact(8).zip(values.chunks_exact_mut(8)) {
         let (gx, gy) = load8(p8, inv);
         let (mut u, mut v) = ([0.0f32; 8], [0.0f32; 8]);
         for k in 0..8 {
@@ -392,8 +409,8 @@ unsafe fn gather_avx2(
         unsafe {
             let su = component(uf, gx, _mm256_sub_ps(gy, half), nx, ny);
             let sv = component(vf, _mm256_sub_ps(gx, half), gy, nx, ny);
-            let nu = blend(_mm256_loadu_ps(u.as_ptr()), su);
-            let nv = blend(_mm256_loadu_ps(v.as_ptr()), sv);
+            let nu = f(_mm256_loadu_ps(u.as_ptr()), su);
+            let nv = f(_mm256_loadu_ps(v.as_ptr()), sv);
             _mm256_storeu_ps(u.as_mut_ptr(), nu);
             _mm256_storeu_ps(v.as_mut_ptr(), nv);
         }
@@ -439,43 +456,18 @@ pub(super) fn sample(
 #[target_feature(enable = "avx2")]
 unsafe fn sample_avx2(
     grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[[f32; 3]], &[[f32; 3]]),
     points: &[Vec2],
     out: &mut [Vec2],
 ) {
     use std::arch::x86_64::*;
-    let (nx, ny) = (grid.nx as i32, grid.ny as i32);
-    let (uf, vf) = (
-        u_faces.as_ptr() as *const f32,
-        v_faces.as_ptr() as *const f32,
-    );
-    let inv = _mm256_set1_ps(grid.inv_cell_size);
-    let half = _mm256_set1_ps(0.5);
     let zero = _mm256_setzero_ps();
     let pic = |old: __m256, [known, value, _]: [__m256; 3]| {
         let new = _mm256_div_ps(value, known);
         _mm256_blendv_ps(old, new, _mm256_cmp_ps::<_CMP_GT_OQ>(known, zero))
     };
-    for (p8, o8) in points.chunks_exact(8).zip(out.chunks_exact_mut(8)) {
-        let (gx, gy) = load8(p8, inv);
-        let (mut u, mut v) = ([0.0f32; 8], [0.0f32; 8]);
-        for k in 0..8 {
-            (u[k], v[k]) = (o8[k].x, o8[k].y);
-        }
-        // SAFETY: AVX2 and the face arrays' size are this function's own contract; the loads
-        // and stores are of eight floats from and to local arrays of eight.
-        unsafe {
-            let su = component(uf, gx, _mm256_sub_ps(gy, half), nx, ny);
-            let sv = component(vf, _mm256_sub_ps(gx, half), gy, nx, ny);
-            let nu = pic(_mm256_loadu_ps(u.as_ptr()), su);
-            let nv = pic(_mm256_loadu_ps(v.as_ptr()), sv);
-            _mm256_storeu_ps(u.as_mut_ptr(), nu);
-            _mm256_storeu_ps(v.as_mut_ptr(), nv);
-        }
-        for k in 0..8 {
-            o8[k] = Vec2::new(u[k], v[k]);
-        }
-    }
+    // SAFETY: this function's own contract.
+    unsafe { each_eight(grid, faces, points, out, pic) };
 }
 
 #[cfg(test)]
