@@ -21,8 +21,10 @@
 //! res 200 kept 99.65% of its volume on average over 240 steps instead of 99.34%, with 30% less
 //! divergence left and one solver iteration fewer a step, for 0.5–0.7 ms a step; the sloshing
 //! wave at res 50 with APIC kept 83% of its amplitude after five periods instead of 63% (16
-//! runs each). It also damps less where damping is wanted: still water at the slosh scene's
-//! settings moved at 5.6e-4 m/s instead of under 5e-4, so only the tank's scene file chooses it.
+//! runs each). Only the tank's scene file chooses it: with it the other scenes each failed a
+//! test (still water at the slosh scene's settings moved at 5.6e-4 m/s in one run, over the
+//! 5e-4 bound, though neighbouring resolutions show no difference from Euler; a floating disk
+//! kept bobbing; the dam break's front stepped back at res 40).
 //!
 //! Each particle moves alone, so the chunks run in parallel with the same result on any
 //! executor.
