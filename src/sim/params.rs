@@ -75,9 +75,10 @@ pub struct FluidParams {
     pub flip_ratio: f32,
     /// Grid-to-particle transfer. Default: [`Transfer::Flip`].
     pub transfer: Transfer,
-    /// How particles move over a sub-step. [`Advection::Midpoint`] keeps the tank's volume and
-    /// a sloshing wave's amplitude better than Euler, but lets still water settle less (see
-    /// [`super::advection`]); scene files choose it (`advection`). Default: [`Advection::Euler`].
+    /// How particles move over a sub-step. [`Advection::Midpoint`] keeps the tank's volume and,
+    /// with APIC, a sloshing wave's amplitude better than Euler, but with PIC/FLIP still water
+    /// moves a little more (see [`super::advection`]); scene files choose it (`advection`).
+    /// Default: [`Advection::Euler`].
     pub advection: Advection,
     /// Pressure solver. Default: [`PressureSolver::Pcg`].
     pub solver: PressureSolver,
