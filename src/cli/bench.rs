@@ -1,7 +1,7 @@
 //! `flipbox bench`: speed charted against accuracy, particles against step rate, and where the
 //! time goes, all measured through [`FluidPlugin`](crate::fluid::FluidPlugin) (the sandbox's own
 //! systems). Writes CSVs, SVG and PNG charts, and the stability matrix into a folder; the
-//! speed/accuracy chart's points and their measuring are in [`super::points`].
+//! speed/accuracy chart's points and their measuring are in `points.rs`.
 
 use super::charts::{RateSeries, SpeedAccuracy, Stages, StepRates, both};
 use super::points::{

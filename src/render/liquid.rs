@@ -127,7 +127,7 @@ pub struct LiquidMaterial {
     /// `w`: the kernel's radius in cells.
     #[uniform(0)]
     pub params: Vec4,
-    /// `x`: [`SURFACE_CUT`], `y`: [`SPRAY_CUT`], `zw`: the wall thickness (one cell) in uv units.
+    /// `x`: `SURFACE_CUT`, `y`: `SPRAY_CUT`, `zw`: the wall thickness (one cell) in uv units.
     #[uniform(3)]
     pub cuts: Vec4,
     /// The splat image.

@@ -1,7 +1,7 @@
 //! Drawing: particles as soft-edged round quads, obstacles as filled circles, the tank outline, an
 //! optional cell-type/pressure overlay and the gravity arrow.
 //!
-//! Particles are drawn by [`particles`], in one draw call. The camera keeps the tank's aspect
+//! Particles are drawn by `particles`, in one draw call. The camera keeps the tank's aspect
 //! ratio beside the egui panel on any window size.
 
 pub mod holes;
@@ -63,7 +63,7 @@ pub enum Look {
     /// Every particle as a soft round quad.
     #[default]
     Particles,
-    /// One surface: the particles splatted, smoothed and cut ([`liquid`]), with foam and spray.
+    /// One surface: the particles splatted, smoothed and cut (`liquid.rs`), with foam and spray.
     Liquid,
 }
 

@@ -36,7 +36,7 @@ pub struct ParticleMaterial {
     /// `x`: drawn particle diameter in metres; the rest is padding.
     #[uniform(0)]
     pub quad: Vec4,
-    /// One [`GpuParticle`] per quad of the mesh; unused slots are all zero.
+    /// One `GpuParticle` per quad of the mesh; unused slots are all zero.
     #[storage(1, read_only)]
     pub particles: Handle<ShaderBuffer>,
     /// The soft disc.

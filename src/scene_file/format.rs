@@ -1,7 +1,7 @@
 //! The scene file format: RON, one struct per file, every key documented in the README.
 //!
 //! These types are the file's schema and nothing else; [`parse`] turns a file into the core's
-//! [`SceneSpec`] and [`write`] turns one back. Unknown keys are refused (a typo must not be
+//! [`SceneSpec`] and [`write()`] turns one back. Unknown keys are refused (a typo must not be
 //! silently ignored), optional keys have the defaults the README gives, and every value with a
 //! range of its own is checked while it is read, so the error carries its line and column.
 //! Checks that need two keys at once (a box's corners, a body inside the tank) are made by

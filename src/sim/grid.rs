@@ -214,7 +214,7 @@ impl MacGrid {
     }
 
     /// Row cuts `[0, …, ny]` for a whole-grid pass on `exec`: [`CHUNKS`] bands where the grid
-    /// is big enough to pay for the hand-off ([`FINE_GRAINED_CELLS`]), else one.
+    /// is big enough to pay for the hand-off (`FINE_GRAINED_CELLS`), else one.
     pub fn row_bands(&self, exec: &impl Executor) -> Vec<usize> {
         let bands = if self.len() >= split_from(exec, PARALLEL_CELLS, FINE_GRAINED_CELLS) {
             CHUNKS.min(self.ny)

@@ -205,7 +205,7 @@ const HEX_FIT: f32 = 1e-6;
 ///
 /// A box whose width is a whole number of diameters (the 1 m slosh tank at res 150, or any
 /// resolution divisible by 3) holds a particle at both ends of every even row. The counts are taken with
-/// the same [`HEX_FIT`] of slack as the test that keeps each centre inside, so that rounding the
+/// the same `HEX_FIT` of slack as the test that keeps each centre inside, so that rounding the
 /// quotient down (0.996 m over 4 mm came out at 248.99998 in f32) does not drop the last column: that
 /// left a gap of a diameter along the right wall, into which the water kept settling, and the
 /// resting slosh tank moved at 1.2 mm/s RMS, 4 mm/s beside that wall.

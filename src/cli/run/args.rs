@@ -122,7 +122,7 @@ pub enum SurfaceArg {
 pub enum ObstaclePath {
     /// Where the scene puts it, at rest.
     Still,
-    /// Back and forth along the tank at 30% of its height ([`SweepPath`]).
+    /// Back and forth along the tank at 30% of its height ([`SweepPath`](crate::sim::sweep::SweepPath)).
     Sweep,
 }
 

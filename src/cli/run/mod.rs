@@ -1,5 +1,5 @@
 //! `flipbox run`: a scene headless, through [`FluidPlugin`] (the sandbox's own systems); its
-//! flags and their checks are in [`args`].
+//! flags and their checks are in `args.rs`.
 
 mod args;
 

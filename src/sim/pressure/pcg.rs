@@ -12,7 +12,7 @@
 //! All vectors are full-grid arrays kept at zero outside the fluid, so the stencils need no
 //! branches; only fluid cells are visited.
 //!
-//! The vector loops run in [`CHUNKS`] runs of fluid cells ([`CellChunks`]). The cells are in
+//! The vector loops run in [`CHUNKS`] runs of fluid cells (`CellChunks`). The cells are in
 //! index order, so each run writes one contiguous stretch of each vector, and dot products are
 //! summed per run and then in run order: the same result on any number of threads.
 

@@ -409,7 +409,7 @@ impl Multigrid {
         );
     }
 
-    /// [`build`](Self::build), its finest level on `exec`'s threads (the same levels).
+    /// `build`, its finest level on `exec`'s threads (the same levels).
     pub fn build_on(
         &mut self,
         system: &PressureSystem,

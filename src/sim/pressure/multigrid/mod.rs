@@ -21,10 +21,10 @@
 //! - **Parallel and deterministic.** Within one colour no cell reads another of its colour, so a
 //!   sweep can be cut into bands of rows on any executor with bit-identical results; restriction
 //!   forms each coarse row alone from the four fine rows that reach it, and prolongation each
-//!   fine row from its two coarse rows ([`transfers`]: dense rows, with the few stencils that
+//!   fine row from its two coarse rows (`transfers.rs`: dense rows, with the few stencils that
 //!   bend at solids added after). Only levels big enough to pay
 //!   for the hand-off run on the executor (on the solve's team, the finest at res 200).
-//! - **Built every projection** ([`build`]): the finest level is the system itself; coarser ones
+//! - **Built every projection** (`build.rs`): the finest level is the system itself; coarser ones
 //!   come from the children's votes. The passes over the big levels (the finest level's stencil
 //!   and fluid list, the votes and the bent stencils) run in bands on the executor and join
 //!   their lists in order, so the levels are the same on any.
