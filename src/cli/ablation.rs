@@ -263,17 +263,22 @@ impl Chart for AblationChart<'_> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn separation_is_what_damps_the_slosh_and_the_water_keeps_its_volume_either_way() {
+    /// The named variants measured at res 50, with 20 s of sloshing for the volume.
+    fn measured(names: &[&str]) -> Vec<AblationRow> {
         let all = variants();
-        let pick = |name: &str| all.iter().find(|(l, _)| *l == name).cloned().unwrap();
-        let rows = measure(
-            &[pick("defaults"), pick("separation off")],
+        let pick = |name: &&str| all.iter().find(|(l, _)| l == name).cloned().unwrap();
+        measure(
+            &names.iter().map(pick).collect::<Vec<_>>(),
             50,
             20.0,
             |_| {},
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn separation_is_what_damps_the_slosh_and_the_water_keeps_its_volume_either_way() {
+        let rows = measured(&["defaults", "separation off"]);
         let (defaults, off) = (&rows[0], &rows[1]);
         // Without separation the wave keeps clearly more of its amplitude (33% against 48%,
         // sixteen runs each, when measured)...
@@ -299,15 +304,7 @@ mod tests {
         // Euler's steps along the particles' orbits take the wave's energy: with APIC, 63%
         // kept after five periods with Euler against 83% with the midpoint rule (sixteen runs
         // each at res 50, 2026-12-24), at the same period and volume.
-        let all = variants();
-        let pick = |name: &str| all.iter().find(|(l, _)| *l == name).cloned().unwrap();
-        let rows = measure(
-            &[pick("APIC"), pick("APIC, midpoint moves")],
-            50,
-            20.0,
-            |_| {},
-        )
-        .unwrap();
+        let rows = measured(&["APIC", "APIC, midpoint moves"]);
         let (euler, midpoint) = (&rows[0], &rows[1]);
         assert!(
             midpoint.kept > euler.kept + 0.1,
