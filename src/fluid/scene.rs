@@ -247,9 +247,7 @@ pub fn reload_scene(world: &mut World) {
     if scene.pressure.len() == state.grid.pressure.len() {
         state.grid.pressure.clone_from(&scene.pressure);
     }
-    if !scene.flow.is_empty() {
-        state.splat.restore_flow(&state.grid, &scene.flow);
-    }
+    state.splat.restore_flow(&state.grid, &scene.flow);
     world.insert_resource(FluidGrid(state));
     world.insert_resource(SimClock {
         time: scene.time,

@@ -54,9 +54,7 @@ impl Simulation {
         if scene.pressure.len() == state.grid.pressure.len() {
             state.grid.pressure = scene.pressure;
         }
-        if !scene.flow.is_empty() {
-            state.splat.restore_flow(&state.grid, &scene.flow);
-        }
+        state.splat.restore_flow(&state.grid, &scene.flow);
         let fill = |mut v: Vec<Vec2>| {
             v.resize(n, Vec2::ZERO);
             v

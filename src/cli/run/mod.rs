@@ -20,6 +20,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::time::{Duration, Instant};
+
 /// What a run measured, for the summary.
 #[derive(Clone, Debug, Default)]
 pub struct RunSummary {

@@ -128,18 +128,32 @@ pub(super) fn gather_flip_portable(
     velocities: &mut [Vec2],
     flip_ratio: f32,
 ) {
-    let nx = grid.nx;
     for (&p, vel) in positions.iter().zip(velocities.iter_mut()) {
-        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
-        let (cu, wu) = bilinear(grid, gx, gy - 0.5);
-        let (cv, wv) = bilinear(grid, gx - 0.5, gy);
-        if let Some((pic, delta)) = gather_faces(u_faces, cu, nx, wu) {
+        let [u, v] = gather_at(grid, (u_faces, v_faces), p);
+        if let Some((pic, delta)) = u {
             vel.x = (1.0 - flip_ratio) * pic + flip_ratio * (vel.x + delta);
         }
-        if let Some((pic, delta)) = gather_faces(v_faces, cv, nx, wv) {
+        if let Some((pic, delta)) = v {
             vel.y = (1.0 - flip_ratio) * pic + flip_ratio * (vel.y + delta);
         }
     }
+}
+
+/// [`gather_faces`] of both velocity components at `p`: `(value, change)` of `u` and of `v`,
+/// each where a face around `p` is known.
+#[inline(always)]
+fn gather_at(
+    grid: &MacGrid,
+    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    p: Vec2,
+) -> [Option<(f32, f32)>; 2] {
+    let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+    let (cu, wu) = bilinear(grid, gx, gy - 0.5);
+    let (cv, wv) = bilinear(grid, gx - 0.5, gy);
+    [
+        gather_faces(u_faces, cu, grid.nx, wu),
+        gather_faces(v_faces, cv, grid.nx, wv),
+    ]
 }
 
 /// `(value, gradient)` of the renormalised interpolant `Σ w·known·x / Σ w·known` over a face
@@ -232,9 +246,6 @@ impl SplatBuffers {
     /// The packed faces' velocities and known flags ([`Flow`]; empty before the first gather),
     /// for a snapshot.
     pub fn flow(&self) -> Flow {
-        if self.u_faces.len() != self.v_faces.len() {
-            return Flow::default();
-        }
         let mut flow = Flow::default();
         for (u, v) in self.u_faces.iter().zip(&self.v_faces) {
             flow.u.push(u[1]);
@@ -284,12 +295,10 @@ impl SplatBuffers {
     /// [`Self::grid_velocities`] of one point, `fallback` for a component without a known face.
     #[inline]
     pub fn grid_velocity(&self, grid: &MacGrid, p: Vec2, fallback: Vec2) -> Vec2 {
-        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
-        let (cu, wu) = bilinear(grid, gx, gy - 0.5);
-        let (cv, wv) = bilinear(grid, gx - 0.5, gy);
+        let [u, v] = gather_at(grid, (&self.u_faces, &self.v_faces), p);
         Vec2::new(
-            gather_faces(&self.u_faces, cu, grid.nx, wu).map_or(fallback.x, |(u, _)| u),
-            gather_faces(&self.v_faces, cv, grid.nx, wv).map_or(fallback.y, |(v, _)| v),
+            u.map_or(fallback.x, |(u, _)| u),
+            v.map_or(fallback.y, |(v, _)| v),
         )
     }
 }
