@@ -1,7 +1,9 @@
 //! Accuracy against resolution: what each grid size costs the water, with the free surface at
 //! its cell's air centre and inside its cell (ghost fluid), the latter with APIC (Jiang et
 //! al. 2015) instead of the PIC/FLIP blend, and that again with separation pushing only pairs
-//! closer than 0.9 diameters, for choosing a scene's resolution and options.
+//! closer than 0.9 diameters, and that again with the particles moved by the midpoint rule
+//! through the grid's velocity (Zhu & Bridson 2005), for choosing a scene's resolution and
+//! options.
 //!
 //! Four measures, each from headless runs of a built-in scene through the sandbox's systems:
 //! - **slosh kept**: the `slosh` tank tilted 3° at once (switch mode, period 1000 s), then left
@@ -65,6 +67,8 @@ pub enum Treatment {
     /// Surface inside its cell, APIC, and separation only below [`LOOSE_SEPARATION`] diameters
     /// (the `slosh` scene's choice).
     SubCellApicLoose,
+    /// [`Treatment::SubCellApicLoose`] with midpoint moves (`sim::advection`).
+    SubCellApicLooseMidpoint,
 }
 
 /// The separation distance of [`Treatment::SubCellApicLoose`], in particle diameters.
@@ -72,34 +76,41 @@ pub const LOOSE_SEPARATION: f32 = 0.9;
 
 impl Treatment {
     /// Every treatment, in chart order.
-    pub const ALL: [Treatment; 4] = [
+    pub const ALL: [Treatment; 5] = [
         Treatment::Cell,
         Treatment::SubCell,
         Treatment::SubCellApic,
         Treatment::SubCellApicLoose,
+        Treatment::SubCellApicLooseMidpoint,
     ];
 
     /// The defaults with this treatment.
     pub fn settings(self) -> FluidSettings {
         let defaults = FluidSettings::default();
+        let loose = matches!(
+            self,
+            Treatment::SubCellApicLoose | Treatment::SubCellApicLooseMidpoint
+        );
         FluidSettings {
             sub_cell_surface: self != Treatment::Cell,
-            apic: matches!(self, Treatment::SubCellApic | Treatment::SubCellApicLoose),
-            separation_distance: if self == Treatment::SubCellApicLoose {
+            apic: loose || self == Treatment::SubCellApic,
+            separation_distance: if loose {
                 LOOSE_SEPARATION
             } else {
                 defaults.separation_distance
             },
+            midpoint_advection: self == Treatment::SubCellApicLooseMidpoint,
             ..defaults
         }
     }
 
-    /// `(surface, transfer)` as the CSV writes them.
-    fn csv_names(self) -> (&'static str, &'static str) {
+    /// `(surface, transfer, advection)` as the CSV writes them.
+    fn csv_names(self) -> (&'static str, &'static str, &'static str) {
         match self {
-            Treatment::Cell => ("cell", "flip"),
-            Treatment::SubCell => ("sub-cell", "flip"),
-            Treatment::SubCellApic | Treatment::SubCellApicLoose => ("sub-cell", "apic"),
+            Treatment::Cell => ("cell", "flip", "euler"),
+            Treatment::SubCell => ("sub-cell", "flip", "euler"),
+            Treatment::SubCellApic | Treatment::SubCellApicLoose => ("sub-cell", "apic", "euler"),
+            Treatment::SubCellApicLooseMidpoint => ("sub-cell", "apic", "midpoint"),
         }
     }
 
@@ -116,6 +127,9 @@ impl Treatment {
                 "ghost fluid, APIC, separation below 0.9 diameters",
                 RGBColor(148, 103, 189),
             ),
+            Treatment::SubCellApicLooseMidpoint => {
+                ("the same with midpoint moves", RGBColor(255, 127, 14))
+            }
         }
     }
 }
@@ -380,12 +394,12 @@ pub fn measure(
 /// The rows as CSV.
 pub fn csv(rows: &[AccuracyRow]) -> String {
     let mut out = String::from(
-        "resolution,surface,transfer,separation_distance,slosh_runs,slosh_kept,slosh_kept_se,period_error,front_change_m,front_spread_m,still_rms_5_10s\n",
+        "resolution,surface,transfer,advection,separation_distance,slosh_runs,slosh_kept,slosh_kept_se,period_error,front_change_m,front_spread_m,still_rms_5_10s\n",
     );
     for r in rows {
-        let (surface, transfer) = r.treatment.csv_names();
+        let (surface, transfer, advection) = r.treatment.csv_names();
         out.push_str(&format!(
-            "{},{surface},{transfer},{},{},{:.4},{:.4},{:.4},{},{:.4},{:.4e}\n",
+            "{},{surface},{transfer},{advection},{},{},{:.4},{:.4},{:.4},{},{:.4},{:.4e}\n",
             r.resolution,
             r.treatment.settings().separation_distance,
             kick_runs(r.resolution),
@@ -550,13 +564,13 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::Transfer;
+    use crate::sim::{Advection, Transfer};
 
     #[test]
     fn the_slosh_scene_at_its_own_settings_keeps_four_fifths_of_its_wave_over_an_ensemble() {
         // Issue #11's stretch goal at the scene's default, and its goal at res 100, is 80% of
         // the first period's swing left after five periods, the period within 2% of linear
-        // theory (the chart publishes 87 ± 2% for these settings).
+        // theory (the chart publishes 90 ± 2% for these settings).
         let settings = slosh_scene_settings();
         assert_eq!(settings, Treatment::SubCellApicLoose.settings());
         // The ensemble the accuracy chart publishes, not one run that may be lucky.
@@ -581,6 +595,7 @@ mod tests {
             sub_cell_surface: spec.sub_cell_surface,
             apic: spec.transfer == Transfer::Apic,
             separation_distance: spec.separation_distance,
+            midpoint_advection: spec.advection == Advection::Midpoint,
             ..FluidSettings::default()
         }
     }

@@ -189,6 +189,7 @@ pub fn integrate(
                 velocities,
                 dt,
                 dv,
+                params.transfer,
                 exec,
             );
         } else {
