@@ -1,7 +1,7 @@
 //! Accuracy against resolution: what each grid size costs the water, with the free surface at
 //! its cell's air centre and inside its cell (ghost fluid), the latter with APIC (Jiang et
 //! al. 2015) instead of the PIC/FLIP blend, and that again with separation pushing only pairs
-//! closer than 0.9 diameters, and that again with the particles moved by the midpoint rule
+//! closer than 0.95 diameters, and that again with the particles moved by the midpoint rule
 //! through the grid's velocity (Zhu & Bridson 2005), for choosing a scene's resolution and
 //! options.
 //!
@@ -19,9 +19,12 @@
 //!   [`FRONT_RUNS`] runs whose particles start moved by up to a quarter radius, and the CSV
 //!   gives the runs' spread about it: one run's tongue breaks up differently from the next,
 //!   and a change below that spread is sampling noise, not resolution;
-//! - **still RMS**: the RMS speed of still water, averaged over 5–10 s. Water at rest shimmers:
-//!   one step's RMS speed swings by two orders of magnitude from the next, so a single step
-//!   (as this chart once took, the last of 10 s) says more about the step than the water.
+//! - **still RMS**: the RMS speed of still water, averaged over 5–10 s and over [`STILL_RUNS`]
+//!   runs from jittered starts. Water at rest shimmers: one step's RMS speed swings by two
+//!   orders of magnitude from the next, so a single step (as this chart once took, the last of
+//!   10 s) says more about the step than the water; and water that starts on its lattice can
+//!   stay ordered where real water would not (with separation below 0.9 diameters the lattice
+//!   is never pushed: 9e-5 m/s at res 50 from it, 8e-4 from jittered starts).
 
 use super::charts::Chart;
 use super::run::headless_app;
@@ -46,6 +49,8 @@ pub const FRONT_RUNS: u64 = 4;
 const FRONT_STEPS: u64 = 60;
 /// Fixed steps of the still-water run (10 s); its RMS speed is averaged over the second half.
 const STILL_STEPS: usize = 600;
+/// Still-water runs per point, each from its own jittered start; their mean is the figure.
+pub const STILL_RUNS: u64 = 8;
 
 /// Jittered slosh runs per point at `resolution`: 16 up to res 100, where one run is chaotic
 /// (at res 100 the unjittered run kept 69–82% as the solver's tolerance moved by 3%), fewer
@@ -72,7 +77,7 @@ pub enum Treatment {
 }
 
 /// The separation distance of [`Treatment::SubCellApicLoose`], in particle diameters.
-pub const LOOSE_SEPARATION: f32 = 0.9;
+pub const LOOSE_SEPARATION: f32 = 0.95;
 
 impl Treatment {
     /// Every treatment, in chart order.
@@ -124,7 +129,7 @@ impl Treatment {
             ),
             Treatment::SubCellApic => ("ghost fluid and APIC", RGBColor(44, 160, 44)),
             Treatment::SubCellApicLoose => (
-                "ghost fluid, APIC, separation below 0.9 diameters",
+                "ghost fluid, APIC, separation below 0.95 diameters",
                 RGBColor(148, 103, 189),
             ),
             Treatment::SubCellApicLooseMidpoint => {
@@ -345,16 +350,28 @@ pub(super) fn still_rms(resolution: u32, settings: &FluidSettings) -> Result<f32
     resting_rms(SceneKind::Still, resolution, settings, None)
 }
 
-/// The RMS speed of `kind` at `resolution`, mean over 5–10 s, m/s; `slosh` replaces the
-/// file's tilt when given (as in [`history`]).
+/// The RMS speed of `kind` at `resolution`, mean over 5–10 s and over [`STILL_RUNS`] runs
+/// jittered by seeds `1..=STILL_RUNS` ([`history_from`]), m/s; `slosh` replaces the file's
+/// tilt when given (as in [`history`]).
 pub(super) fn resting_rms(
     kind: SceneKind,
     resolution: u32,
     settings: &FluidSettings,
     slosh: Option<SloshSettings>,
 ) -> Result<f32, String> {
-    let h = history(kind, resolution, settings, slosh, STILL_STEPS as u64)?;
-    Ok(super::points::mean(&h[STILL_STEPS / 2..], |d| d.rms_speed))
+    let mut sum = 0.0;
+    for seed in 1..=STILL_RUNS {
+        let h = history_from(
+            kind,
+            resolution,
+            settings,
+            slosh.clone(),
+            STILL_STEPS as u64,
+            Some(seed),
+        )?;
+        sum += super::points::mean(&h[STILL_STEPS / 2..], |d| d.rms_speed);
+    }
+    Ok(sum / STILL_RUNS as f32)
 }
 
 /// Measures every resolution with every treatment.
@@ -439,7 +456,7 @@ impl Chart for AccuracyChart<'_> {
                 true,
             ),
             (
-                "still water RMS speed, mean over 5-10 s, m/s",
+                "still water RMS speed, mean over 5-10 s (8 jittered runs), m/s",
                 |r| Some(r.still_rms),
                 true,
             ),
@@ -603,7 +620,9 @@ mod tests {
     #[test]
     fn still_water_at_the_slosh_scenes_settings_stays_under_half_a_millimetre_a_second() {
         // Issue #11: still water as still as before the sub-cell surface, at most 5e-4 m/s, in
-        // the `still` tank and in the slosh scene's own with its tilt off. While the sub-cell
+        // the `still` tank and in the slosh scene's own with its tilt off, as the mean of runs
+        // from jittered starts (from its lattice, water at separation 0.9 read 4.7e-4 here but
+        // 6.8e-4 from jittered starts, with bursts to 1.7e-3; at 0.95 3.6e-4 at most 4.1e-4). While the sub-cell
         // surface took the rest density for full water, the columns by the walls (whose splat
         // reads low) put it half a cell low and shook: 1.0e-3 and 2.2e-3 m/s here.
         let settings = slosh_scene_settings();

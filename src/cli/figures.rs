@@ -62,22 +62,22 @@ pub const FIGURES: [FigureSpec; 10] = [
     },
     FigureSpec {
         key: "slosh_volume_min_60s_res100",
-        label: "slosh (res 100, APIC, separation 0.9, 60 s): lowest volume ratio",
+        label: "slosh (res 100, APIC, separation 0.95, 60 s): lowest volume ratio",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
         key: "slosh_volume_max_60s_res100",
-        label: "slosh (res 100, APIC, separation 0.9, 60 s): highest volume ratio",
+        label: "slosh (res 100, APIC, separation 0.95, 60 s): highest volume ratio",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
         key: "slosh_volume_drift_min_60s_res100",
-        label: "slosh (res 100, APIC, separation 0.9, 60 s): lowest volume ratio over the first step's",
+        label: "slosh (res 100, APIC, separation 0.95, 60 s): lowest volume ratio over the first step's",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {
         key: "slosh_volume_drift_max_60s_res100",
-        label: "slosh (res 100, APIC, separation 0.9, 60 s): highest volume ratio over the first step's",
+        label: "slosh (res 100, APIC, separation 0.95, 60 s): highest volume ratio over the first step's",
         bound: Bound::DeviationFromOne,
     },
     FigureSpec {

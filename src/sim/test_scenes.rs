@@ -39,7 +39,7 @@ pub(crate) fn spec(kind: SceneKind) -> SceneSpec {
             slosh: Some(Slosh::default()),
             sub_cell_surface: true,
             transfer: Transfer::Apic,
-            separation_distance: 0.9,
+            separation_distance: 0.95,
             ..SceneSpec::open_tank("slosh", Vec2::new(1.0, 1.0), 100, Vec2::new(1.0, 0.5))
         },
         SceneKind::Float => SceneSpec {
