@@ -247,56 +247,39 @@ mod tests {
         // 1.25, so the midpoint lies where the field has turned. A particle 0.1 m right of and
         // 0.2 m above the stagnation point moves at (15, −30) m/s; its midpoint, 0.125 m right
         // and 0.25 m lower, is below the stagnation point, where the field is (33.75, +7.5).
-        let s = 150.0;
-        let (grid, faces, centre) = linear(move |r| Vec2::new(s * r.x, -s * r.y));
-        let tank = Tank::of_grid(&grid, 0.01);
         let dt = 1.0 / 60.0;
-        let p0 = centre + Vec2::new(0.1, 0.2);
-        let v0 = Vec2::new(s * 0.1, -s * 0.2);
-        let moved = |transfer| {
-            let (mut p, mut v) = ([p0], [v0]);
-            advect_midpoint(
-                &grid,
-                &faces,
-                tank,
-                &mut p,
-                &mut v,
-                dt,
-                Vec2::ZERO,
-                transfer,
-                &Serial,
-            );
-            p[0]
-        };
         // PIC/FLIP takes the midpoint: the particle rises while its velocity points down.
-        let flip = moved(Transfer::Flip);
+        let (p0, v0, flip) = strain_move(150.0, Transfer::Flip, dt);
+        let centre = Vec2::splat(1.0);
         let mid = centre + Vec2::new(0.1 + 0.125, 0.2 - 0.25);
-        let want = p0 + Vec2::new(s, -s) * (mid - centre) * dt;
+        let want = p0 + Vec2::new(150.0, -150.0) * (mid - centre) * dt;
         assert!((flip - want).length() < 1e-4, "{flip} against {want}");
         assert!(flip.y > p0.y);
         // APIC sees its own velocity is the grid's, and that the midpoint's differs by more
         // than UNRESOLVED of it: it moves with its own, as Euler would.
-        assert_eq!(moved(Transfer::Apic), p0 + v0 * dt);
+        assert_eq!(strain_move(150.0, Transfer::Apic, dt).2, p0 + v0 * dt);
         // A gentle strain (½·dt·s = 0.05) is resolved: APIC takes the midpoint too.
-        let s = 6.0;
-        let (grid, faces, centre) = linear(move |r| Vec2::new(s * r.x, -s * r.y));
-        let (p0, v0) = (centre + Vec2::new(0.1, 0.2), Vec2::new(s * 0.1, -s * 0.2));
-        let (mut p, mut v) = ([p0], [v0]);
-        advect_midpoint(
-            &grid,
-            &faces,
-            tank,
-            &mut p,
-            &mut v,
-            dt,
-            Vec2::ZERO,
-            Transfer::Apic,
-            &Serial,
-        );
+        let (p0, v0, apic) = strain_move(6.0, Transfer::Apic, dt);
         let mid = p0 + 0.5 * dt * v0 - centre;
-        let want = p0 + Vec2::new(s * mid.x, -s * mid.y) * dt;
-        assert!((p[0] - want).length() < 1e-5, "{} against {want}", p[0]);
-        assert_ne!(p[0], p0 + v0 * dt);
+        let want = p0 + Vec2::new(6.0 * mid.x, -6.0 * mid.y) * dt;
+        assert!((apic - want).length() < 1e-5, "{apic} against {want}");
+        assert_ne!(apic, p0 + v0 * dt);
+    }
+
+    /// One midpoint move over `dt` with `transfer` of a particle 0.1 m right of and 0.2 m above
+    /// the stagnation point of the strain `u = (s·x, −s·y)` about the grid's middle, moving with
+    /// the field there: its start, its velocity and where it ends.
+    fn strain_move(s: f32, transfer: Transfer, dt: f32) -> (Vec2, Vec2, Vec2) {
+        let (grid, faces, centre) = linear(move |r| Vec2::new(s * r.x, -s * r.y));
+        let tank = Tank::of_grid(&grid, 0.01);
+        let p0 = centre + Vec2::new(0.1, 0.2);
+        let v0 = Vec2::new(s * 0.1, -s * 0.2);
+        let (mut p, mut v) = ([p0], [v0]);
+        let zero = Vec2::ZERO;
+        advect_midpoint(
+            &grid, &faces, tank, &mut p, &mut v, dt, zero, transfer, &Serial,
+        );
+        (p0, v0, p[0])
     }
 
     #[test]
