@@ -337,37 +337,20 @@ mod tests {
             .iter()
             .map(|&p| 1.5 * (p - centre).perp() * 1.01)
             .collect();
-        let run = |threads: bool| {
+        let run = |exec: &dyn Fn(&mut [Vec2], &mut [Vec2])| {
             let (mut p, mut v) = (start.clone(), vel.clone());
-            let dv = Vec2::new(0.0, -0.16);
-            if threads {
-                advect_midpoint(
-                    &grid,
-                    &faces,
-                    tank,
-                    &mut p,
-                    &mut v,
-                    0.02,
-                    dv,
-                    Transfer::Flip,
-                    &ScopedThreads,
-                );
-            } else {
-                advect_midpoint(
-                    &grid,
-                    &faces,
-                    tank,
-                    &mut p,
-                    &mut v,
-                    0.02,
-                    dv,
-                    Transfer::Flip,
-                    &Serial,
-                );
-            }
+            exec(&mut p, &mut v);
             (p, v)
         };
-        let (one, many) = (run(false), run(true));
+        let dv = Vec2::new(0.0, -0.16);
+        let serial = |p: &mut [Vec2], v: &mut [Vec2]| {
+            advect_midpoint(&grid, &faces, tank, p, v, 0.02, dv, Transfer::Flip, &Serial)
+        };
+        let threads = |p: &mut [Vec2], v: &mut [Vec2]| {
+            let exec = &ScopedThreads;
+            advect_midpoint(&grid, &faces, tank, p, v, 0.02, dv, Transfer::Flip, exec)
+        };
+        let (one, many) = (run(&serial), run(&threads));
         assert!(
             one == many,
             "the moves differ between one thread and several"
