@@ -216,7 +216,7 @@ fn panel(
             ui.horizontal(|ui| {
                 ui.radio_value(&mut settings.apic, false, "PIC/FLIP");
                 ui.radio_value(&mut settings.apic, true, "APIC");
-                ui.checkbox(&mut settings.midpoint_advection, "midpoint moves").on_hover_text("move particles by the midpoint rule through the grid velocity (second order); off, forward Euler with their own velocity, as Müller's demo");
+                ui.checkbox(&mut settings.midpoint_advection, "midpoint moves").on_hover_text("move particles by the midpoint rule through the grid velocity (second order); off, forward Euler with their own velocity, as Müller's demo. With APIC it opens small holes by the walls, so no built-in scene combines the two");
             });
             ui.add_enabled(!settings.apic, egui::Slider::new(&mut settings.flip_ratio, 0.0..=1.0).text("FLIP ratio"));
             ui.label("pressure solver");
