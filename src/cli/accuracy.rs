@@ -587,7 +587,7 @@ mod tests {
     fn the_slosh_scene_at_its_own_settings_keeps_four_fifths_of_its_wave_over_an_ensemble() {
         // Issue #11's stretch goal at the scene's default, and its goal at res 100, is 80% of
         // the first period's swing left after five periods, the period within 2% of linear
-        // theory (the chart publishes 90 ± 2% for these settings).
+        // theory (the chart publishes 88 ± 1% for these settings).
         let settings = slosh_scene_settings();
         assert_eq!(settings, Treatment::SubCellApicLoose.settings());
         // The ensemble the accuracy chart publishes, not one run that may be lucky.
@@ -622,9 +622,10 @@ mod tests {
         // Issue #11: still water as still as before the sub-cell surface, at most 5e-4 m/s, in
         // the `still` tank and in the slosh scene's own with its tilt off, as the mean of runs
         // from jittered starts (from its lattice, water at separation 0.9 read 4.7e-4 here but
-        // 6.8e-4 from jittered starts, with bursts to 1.7e-3; at 0.95 3.6e-4 at most 4.1e-4). While the sub-cell
-        // surface took the rest density for full water, the columns by the walls (whose splat
-        // reads low) put it half a cell low and shook: 1.0e-3 and 2.2e-3 m/s here.
+        // 6.8e-4 from jittered starts, with bursts to 1.7e-3; at 0.95, 3.6e-4 and at most
+        // 4.1e-4). While the sub-cell surface took the rest density for full water, the
+        // columns by the walls (whose splat reads low) put it half a cell low and shook: 1.0e-3
+        // and 2.2e-3 m/s here.
         let settings = slosh_scene_settings();
         let still = still_rms(SLOSH_RES, &settings).expect("runs");
         assert!(still <= 5e-4, "RMS {still:.2e} m/s at the scene's settings");

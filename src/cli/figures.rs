@@ -7,8 +7,8 @@
 //! positions may move by at most 5%. Timings are benchmark figures, not test assertions (a
 //! timed test on a shared CI machine proves nothing); they are in the other CSVs.
 
-use super::run::headless_app;
-use crate::fluid::{FluidDiagnostics, FluidSettings, SceneSettings, SloshSettings};
+use super::run::builtin_app;
+use crate::fluid::{FluidDiagnostics, FluidSettings};
 use crate::sim::{SceneKind, StepDiagnostics};
 use bevy::app::FixedMain;
 use bevy::prelude::default;
@@ -114,17 +114,7 @@ fn history(
     resolution: u32,
     steps: u64,
 ) -> Vec<StepDiagnostics> {
-    let slosh = SloshSettings {
-        enabled: scene == SceneKind::Slosh,
-        ..default()
-    };
-    let mut app = headless_app(
-        settings,
-        SceneSettings::builtin(scene, Some(resolution)),
-        slosh,
-        1.0 / 60.0,
-    )
-    .expect("the built-in scenes load (tested)");
+    let mut app = builtin_app(settings, scene, resolution);
     (0..steps)
         .map(|_| {
             app.world_mut().run_schedule(FixedMain);

@@ -4,13 +4,11 @@
 //! on the tank and its accuracy on the other scenes.
 
 use super::charts::pareto;
-use super::run::headless_app;
-use crate::fluid::{
-    FluidDiagnostics, FluidSettings, Particle, Position, SceneSettings, SloshSettings,
-};
+use super::run::builtin_app;
+use crate::fluid::{FluidDiagnostics, FluidSettings, Particle, Position};
 use crate::sim::{SceneKind, StageTimes, StepDiagnostics};
 use bevy::app::FixedMain;
-use bevy::prelude::{Entity, With, default};
+use bevy::prelude::{Entity, With};
 use std::fmt::Write as _;
 
 /// One point of the speed/accuracy chart.
@@ -114,17 +112,7 @@ fn run_scene_with(
     keep_below: Option<f32>,
     forced: Forced,
 ) -> Vec<StepDiagnostics> {
-    let slosh = SloshSettings {
-        enabled: scene == SceneKind::Slosh,
-        ..default()
-    };
-    let mut app = headless_app(
-        settings.clone(),
-        SceneSettings::builtin(scene, Some(resolution)),
-        slosh,
-        1.0 / 60.0,
-    )
-    .expect("the built-in scenes load (tested)");
+    let mut app = builtin_app(settings.clone(), scene, resolution);
     // The point's transfer, not the scene file's.
     app.world_mut().resource_mut::<FluidSettings>().apic = settings.apic;
     if let Some(sub_cell) = forced.surface {
@@ -422,6 +410,7 @@ pub(super) fn configs(quick: bool) -> Vec<Config> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bevy::prelude::default;
 
     #[test]
     fn a_boundary_point_forces_its_free_surface_on_every_scene() {

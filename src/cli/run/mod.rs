@@ -13,7 +13,7 @@ use crate::fluid::{
     Position, SceneFileState, SceneSettings, SceneSource, SloshSettings,
 };
 use crate::sim::sweep::SweepPath;
-use crate::sim::{CSV_HEADER, StepDiagnostics};
+use crate::sim::{CSV_HEADER, SceneKind, StepDiagnostics};
 use bevy::app::FixedMain;
 use bevy::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -28,6 +28,22 @@ pub struct RunSummary {
     pub history: Vec<StepDiagnostics>,
     /// Wall time of the whole run.
     pub wall: Duration,
+}
+
+/// A headless app of the built-in `scene` at `resolution` with `fluid`, stepping 1/60 s, its
+/// sloshing on for the slosh scene: how the bench's measures run a scene.
+pub fn builtin_app(fluid: FluidSettings, scene: SceneKind, resolution: u32) -> App {
+    let slosh = SloshSettings {
+        enabled: scene == SceneKind::Slosh,
+        ..default()
+    };
+    headless_app(
+        fluid,
+        SceneSettings::builtin(scene, Some(resolution)),
+        slosh,
+        1.0 / 60.0,
+    )
+    .expect("the built-in scenes load (tested)")
 }
 
 /// A headless app running [`FluidPlugin`] with these settings at time step `dt`, its scene file
