@@ -161,11 +161,20 @@ fn large_time_step_stays_stable_by_substepping() {
 }
 
 #[test]
-fn dam_break_front_follows_martin_and_moyce() {
+fn dam_break_front_follows_martin_and_moyce_and_never_moves_back() {
     // Martin & Moyce (1952), square column: Z = x/a ≈ 2.56 at T = t·√(2g/a) ≈ 2.2, i.e. t = 0.5 s for a = 1 m.
     // Inviscid solvers lead the experiment by some 5–10% (gate removal, bed friction).
-    for res in [40, 48, 64, 96] {
+    // Res 128 from starts jittered by a quarter radius: there the bin measure before this one
+    // fell back by up to 10 cm when a bin at the tongue's tip went dry.
+    let runs = [40, 48, 64, 96]
+        .map(|res| (res, None))
+        .into_iter()
+        .chain((1..=4).map(|seed| (128, Some(seed))));
+    for (res, seed) in runs {
         let mut sim = scene(SceneKind::DamBreak, res);
+        if let Some(seed) = seed {
+            jitter(&mut sim, seed);
+        }
         // 0.9 s: with the scene's APIC the front reaches the far wall just before 1 s.
         let history = run_for(&mut sim, 0.9, 1.0 / 60.0);
         if res == 48 {
@@ -175,23 +184,29 @@ fn dam_break_front_follows_martin_and_moyce() {
                 "front at {front} m after 0.5 s"
             );
         }
-        // Until it reaches the far wall at 6 m, the front never moves back by more than a
-        // particle diameter: the rightmost particle of the last wet bin jostles, and the tip
-        // particle may splash out of the band above the floor, leaving the one behind it (at
-        // res 48, 1.1 radii once). The old cell measure jumped back by metres; before one-cell
-        // holes in the water were filled, this one fell back 0.25 m (17 radii) once at res 40.
         let last = history.last().unwrap().front_x;
         assert!(last < 5.9, "res {res}: reached the wall already: {last}");
-        let d = 2.0 * sim.state.particle_radius;
+        // Until it reaches the far wall at 6 m, the front never moves back at all: water only
+        // arrives beyond any point of a surge that runs right.
         for w in history.windows(2) {
             assert!(
-                w[1].front_x >= w[0].front_x - d,
-                "res {res}: the front retreated from {} to {} m at step {}",
+                w[1].front_x >= w[0].front_x,
+                "res {res}, seed {seed:?}: the front retreated from {} to {} m at step {}",
                 w[0].front_x,
                 w[1].front_x,
                 w[1].step
             );
         }
+    }
+}
+
+/// Moves every particle of `sim` by up to a quarter radius each way, from `seed`.
+fn jitter(sim: &mut Simulation, seed: u64) {
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+    let mut rng = StdRng::seed_from_u64(seed);
+    let amp = 0.25 * sim.state.particle_radius;
+    for p in &mut sim.positions {
+        *p += Vec2::new(rng.random_range(-amp..amp), rng.random_range(-amp..amp));
     }
 }
 
