@@ -1,7 +1,7 @@
 //! What the user asked for, gathered outside the fixed loop and consumed inside it.
 //!
 //! The sandbox's input systems (and the tests) write [`FluidInput`] during `Update`; the fixed
-//! step drains it in [`FluidSystems::ApplyInput`](super::FluidSystems::ApplyInput). Requests are
+//! step drains it in [`FluidSystems::ApplyInput`]. Requests are
 //! queued rather than read from `ButtonInput` inside `FixedUpdate`, where a click can be seen
 //! twice or not at all depending on how many fixed steps a frame runs (Bevy issue #6183).
 

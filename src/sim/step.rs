@@ -9,11 +9,18 @@
 //! [`Simulation`](super::Simulation) runs the same functions in the same order for headless use.
 //! Results never depend on the executor.
 
-use super::parallel::{Executor, chunk_bounds, map_chunks2, map_ranges};
+mod plan;
+
+pub use plan::{
+    PARALLEL_PLAN_PARTICLES, SEPARATION_PERIOD, Substep, SubstepClock, plan_substeps,
+    separation_passes, sorts_in_substep,
+};
+
+use super::parallel::{Executor, map_chunks2};
 use super::transfer::SplatBuffers;
 use super::{
     Advection, FluidParams, MacGrid, Obstacle, ParticleHash, PressureWorkspace, ProjectionStats,
-    Tank, Walls, advection, bodies, boundary, cfl, density, particle_hash, pressure, separation,
+    Tank, Walls, advection, bodies, boundary, density, particle_hash, pressure, separation,
     transfer,
 };
 use glam::{Mat2, Vec2};
@@ -78,72 +85,6 @@ impl FluidState {
     /// Area one particle fills at rest density, m².
     pub fn particle_area(&self) -> f32 {
         2.0 * 3f32.sqrt() * self.particle_radius * self.particle_radius
-    }
-}
-
-/// Sub-steps for a step of `dt`: as many as the CFL rule asks for the fastest particle or
-/// obstacle (after gravity acts for `dt`), and as many as anything closing on an obstacle needs
-/// ([`cfl::obstacle_substeps`]). The sandbox and [`Simulation`](super::Simulation) both plan
-/// with this.
-pub fn plan_substeps(
-    state: &FluidState,
-    positions: &[Vec2],
-    velocities: &[Vec2],
-    obstacles: &[Obstacle],
-    params: &FluidParams,
-    dt: f32,
-    exec: &impl Executor,
-) -> u32 {
-    // Both passes take maxima only, so cutting the particles into parts gives the same bits.
-    let n = velocities.len().min(positions.len());
-    let fastest = plan_map(exec, n, |r| {
-        velocities[r]
-            .iter()
-            .map(|v| v.length_squared())
-            .fold(0.0f32, f32::max)
-    })
-    .into_iter()
-    .fold(0.0f32, f32::max)
-    .sqrt();
-    // The obstacles' own speeds count for the CFL rule and start their closing speeds.
-    let own = cfl::own_speeds(obstacles);
-    let solids = own.iter().copied().fold(0.0f32, f32::max);
-    let speed = fastest.max(solids) + params.gravity.length() * dt;
-    let (h, max) = (state.grid.cell_size, params.max_substeps);
-    // Separation and collisions may push a particle about a diameter off its straight path.
-    let margin = 2.0 * state.particle_radius;
-    let mut closing = own.clone();
-    if !obstacles.is_empty() {
-        let parts = plan_map(exec, n, |r| {
-            let mut c = own.clone();
-            let (p, v) = (&positions[r.clone()], &velocities[r]);
-            cfl::closing_speeds(obstacles, p, v, fastest, dt, margin, &mut c);
-            c
-        });
-        for part in parts {
-            for (c, v) in closing.iter_mut().zip(part) {
-                *c = c.max(v);
-            }
-        }
-    }
-    cfl::substeps(speed, dt, h, params.max_cfl, max)
-        .max(cfl::substeps_for_closing(obstacles, &closing, dt, max))
-}
-
-/// Particles from which [`plan_substeps`] cuts its passes into parts for the executor.
-pub const PARALLEL_PLAN_PARTICLES: usize = 16_384;
-
-/// `f` over the particles `0..n`: in [`CHUNKS`](super::parallel::CHUNKS) parts on `exec` from
-/// [`PARALLEL_PLAN_PARTICLES`], else in one.
-fn plan_map<R: Send + Default>(
-    exec: &impl Executor,
-    n: usize,
-    f: impl Fn(std::ops::Range<usize>) -> R + Sync,
-) -> Vec<R> {
-    if n >= PARALLEL_PLAN_PARTICLES {
-        map_ranges(exec, &chunk_bounds(n), f)
-    } else {
-        vec![f(0..n)]
     }
 }
 
@@ -238,115 +179,6 @@ pub fn sort(
         &mut state.start_positions,
         exec,
     );
-}
-
-/// Simulated time that [`FluidParams::separation_iterations`] is counted over: Müller's #18
-/// runs its passes once a 60 Hz frame.
-pub const SEPARATION_PERIOD: f32 = 1.0 / 60.0;
-
-/// Separation passes that the sub-step covering `from..to` seconds of its step runs.
-///
-/// [`FluidParams::separation_iterations`] is a rate: passes per [`SEPARATION_PERIOD`] of
-/// simulated time, not per sub-step. Clumping grows with simulated time, so a step that the CFL
-/// rule cuts in three needs no more separation than one, and a 1/10 s step needs six times the
-/// passes of a 1/60 s one. The passes owed by time `t` are `⌈iterations · t / period⌉` (at
-/// least one once any time has passed); each sub-step runs what came due in it, so 2 passes
-/// over a step in three sub-steps run as 1, 1, 0. Running the full count every sub-step made
-/// separation the largest stage at res 200, where the tank needs about 2.6 sub-steps a step.
-pub fn separation_passes(iterations: u32, from: f32, to: f32) -> u32 {
-    let owed = |t: f32| {
-        if t <= 0.0 || iterations == 0 {
-            return 0;
-        }
-        // The small allowance keeps 2 × (1/60) / (1/60) at 2 despite rounding.
-        let passes = iterations as f32 * t / SEPARATION_PERIOD - 1e-3;
-        (passes.ceil().max(1.0) as u64).min(u32::MAX as u64) as u32
-    };
-    owed(to).saturating_sub(owed(from))
-}
-
-/// Whether a sub-step sorts the particles: the first of each step always (the order decays as
-/// the particles move, and every later stage reads them in it), and every one that separates
-/// (whose neighbour hash the sort builds).
-pub fn sorts_in_substep(params: &FluidParams, sub: &Substep) -> bool {
-    sub.index == 0 || (params.collisions && sub.separation_passes(params) > 0)
-}
-
-/// How far a step has got through its sub-steps.
-///
-/// The sub-steps are planned again at the start of each one, from the velocities then, for what
-/// is left of the step: a particle that the last sub-step's pressure flung towards an obstacle
-/// must not cross it in the next (a 600 s sweep at 20 m/s showed two that did when the whole
-/// step was planned from its start). The count only ever grows within a step, up to
-/// [`FluidParams::max_substeps`].
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct SubstepClock {
-    /// Time left in the step, s.
-    pub remaining: f32,
-    /// Time already covered, s.
-    pub elapsed: f32,
-    /// Sub-steps started.
-    pub taken: u32,
-    /// Sub-steps still planned after the current one.
-    pub left: u32,
-}
-
-/// One sub-step of a step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Substep {
-    /// Its place in the step, from 0.
-    pub index: u32,
-    /// Its length, s.
-    pub dt: f32,
-    /// Where it starts and ends within the step, s.
-    pub from: f32,
-    /// See `from`.
-    pub to: f32,
-}
-
-impl Substep {
-    /// Separation passes due in this sub-step ([`separation_passes`]).
-    pub fn separation_passes(&self, params: &FluidParams) -> u32 {
-        separation_passes(params.separation_iterations, self.from, self.to)
-    }
-}
-
-impl SubstepClock {
-    /// A step of `dt` seconds, nothing taken yet.
-    pub fn new(dt: f32) -> Self {
-        Self {
-            remaining: dt.max(0.0),
-            ..Default::default()
-        }
-    }
-
-    /// Whether the step is covered.
-    pub fn done(&self) -> bool {
-        self.taken > 0 && (self.left == 0 || self.remaining <= 0.0)
-    }
-
-    /// Starts the next sub-step, given how many equal sub-steps the plan now wants for the rest
-    /// of the step; never fewer than were planned, never more than `max_substeps` in the step.
-    pub fn start(&mut self, want: u32, max_substeps: u32) -> Substep {
-        let cap = max_substeps.max(1).saturating_sub(self.taken).max(1);
-        let n = want.max(self.left).clamp(1, cap);
-        let dt = if n == 1 {
-            self.remaining
-        } else {
-            self.remaining / n as f32
-        };
-        let sub = Substep {
-            index: self.taken,
-            dt,
-            from: self.elapsed,
-            to: self.elapsed + dt,
-        };
-        self.taken += 1;
-        self.left = n - 1;
-        self.elapsed = sub.to;
-        self.remaining = if n == 1 { 0.0 } else { self.remaining - dt };
-        sub
-    }
 }
 
 /// Stage 2: push overlapping particles apart, `passes` times (skipped when `collisions` is off;
@@ -568,157 +400,4 @@ pub fn to_particles(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn planning_on_many_threads_finds_the_same_sub_steps_as_on_one() {
-        use crate::sim::BodyKind;
-        use crate::sim::parallel::{ScopedThreads, Serial};
-        let state = FluidState::new((200, 100), 0.01, 0.003);
-        let params = FluidParams {
-            max_substeps: 100,
-            ..FluidParams::default()
-        };
-        // 40,000 particles, so that the passes are cut into parts; three fast ones in different
-        // parts, most of them near the disk and flying at it (which moves at 3 m/s itself).
-        let disk = Obstacle {
-            position: Vec2::new(1.0, 0.5),
-            velocity: Vec2::new(0.0, -3.0),
-            radius: 0.05,
-            kind: BodyKind::Draggable,
-        };
-        let n = 40_000;
-        let positions: Vec<Vec2> = (0..n)
-            .map(|k| Vec2::new((k % 200) as f32 * 0.01, (k / 200) as f32 * 0.005))
-            .collect();
-        for fast in [[20_080, 18_120, 10_100], [5, 24_085, 14_110]] {
-            let mut velocities = vec![Vec2::new(0.1, -0.2); n];
-            for (m, &k) in fast.iter().enumerate() {
-                // Towards the disk, at 4, 8 and 12 m/s.
-                let towards = (disk.position - positions[k]).normalize_or_zero();
-                velocities[k] = towards * 4.0 * (m + 1) as f32;
-            }
-            for dt in [1.0 / 60.0, 1.0 / 20.0] {
-                let one = plan_substeps(
-                    &state,
-                    &positions,
-                    &velocities,
-                    &[disk],
-                    &params,
-                    dt,
-                    &Serial,
-                );
-                let many = plan_substeps(
-                    &state,
-                    &positions,
-                    &velocities,
-                    &[disk],
-                    &params,
-                    dt,
-                    &ScopedThreads,
-                );
-                assert_eq!(one, many, "{fast:?} at dt {dt}");
-                // The same as the one-pass rules of `cfl`, and the disk is what decides.
-                let fastest = velocities.iter().map(|v| v.length()).fold(0.0, f32::max);
-                let closing = cfl::obstacle_substeps(
-                    &[disk],
-                    &positions,
-                    &velocities,
-                    fastest,
-                    dt,
-                    2.0 * state.particle_radius,
-                    params.max_substeps,
-                );
-                let speed = fastest.max(3.0) + params.gravity.length() * dt;
-                let h = state.grid.cell_size;
-                let cells = cfl::substeps(speed, dt, h, params.max_cfl, params.max_substeps);
-                assert_eq!(one, cells.max(closing));
-                assert!(
-                    closing > cells,
-                    "{closing} sub-steps for the disk, {cells} for speed"
-                );
-            }
-        }
-    }
-
-    /// The passes of each of `n` equal sub-steps of a step of `dt`.
-    fn spread(iterations: u32, dt: f32, n: u32) -> Vec<u32> {
-        let mut clock = SubstepClock::new(dt);
-        (0..n)
-            .map(|k| {
-                let sub = clock.start(n - k, 100);
-                separation_passes(iterations, sub.from, sub.to)
-            })
-            .collect()
-    }
-
-    #[test]
-    fn separation_budget_follows_simulated_time_not_sub_steps() {
-        let frame = SEPARATION_PERIOD;
-        for iterations in [0, 1, 2, 3, 7] {
-            for n in 1..=10 {
-                let passes = spread(iterations, frame, n);
-                // A 60 Hz step runs exactly the count, however it is cut, at most one pass
-                // more per sub-step than an even share.
-                assert_eq!(
-                    passes.iter().sum::<u32>(),
-                    iterations,
-                    "{iterations} over {n}"
-                );
-                assert!(
-                    passes.iter().all(|&p| p <= iterations.div_ceil(n)),
-                    "{passes:?}"
-                );
-            }
-        }
-        assert_eq!(spread(2, frame, 3), [1, 1, 0]);
-        // A 1/10 s step in 10 sub-steps owes six frames' worth: 12 passes.
-        assert_eq!(spread(2, 0.1, 10).iter().sum::<u32>(), 12);
-        // A 1/120 s step owes half a frame: one pass (rounded up, never zero).
-        assert_eq!(spread(2, frame / 2.0, 1), [1]);
-        assert_eq!(spread(1, frame / 4.0, 1), [1]);
-    }
-
-    #[test]
-    fn first_sub_step_always_sorts_and_separating_ones_do() {
-        let params = FluidParams::default();
-        let mut clock = SubstepClock::new(SEPARATION_PERIOD);
-        let subs: Vec<Substep> = (0..3).map(|k| clock.start(3 - k, 10)).collect();
-        let sorts: Vec<bool> = subs.iter().map(|s| sorts_in_substep(&params, s)).collect();
-        assert_eq!(sorts, [true, true, false]);
-        let off = FluidParams {
-            separation_iterations: 0,
-            ..params
-        };
-        let sorts: Vec<bool> = subs.iter().map(|s| sorts_in_substep(&off, s)).collect();
-        assert_eq!(sorts, [true, false, false]);
-    }
-
-    #[test]
-    fn a_step_replanned_mid_way_covers_its_time_and_never_shrinks_its_plan() {
-        let dt = 1.0 / 60.0;
-        let mut clock = SubstepClock::new(dt);
-        // Planned as two; after the first the plan wants five for the rest; then one.
-        let mut subs = vec![clock.start(2, 10)];
-        subs.push(clock.start(5, 10));
-        while !clock.done() {
-            subs.push(clock.start(1, 10));
-        }
-        assert_eq!(subs.len(), 6);
-        assert!((subs[0].dt - dt / 2.0).abs() < 1e-9);
-        assert!(subs[1..].iter().all(|s| (s.dt - dt / 10.0).abs() < 1e-7));
-        let total: f32 = subs.iter().map(|s| s.dt).sum();
-        assert!((total - dt).abs() < 1e-7, "{total}");
-        assert!(subs.windows(2).all(|w| w[0].to == w[1].from));
-        // The cap holds: never more than max_substeps in one step.
-        let mut capped = SubstepClock::new(dt);
-        let mut n = 0;
-        while !capped.done() {
-            capped.start(50, 4);
-            n += 1;
-        }
-        assert_eq!(n, 4);
-        assert_eq!(capped.remaining, 0.0);
-    }
-}
+mod tests;

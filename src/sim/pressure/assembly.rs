@@ -81,8 +81,9 @@ pub(super) struct Rows<'a> {
     pub base: usize,
 }
 
-/// [`assemble`] into a stretch of the system that holds every cell of `fluid_cells`, so that
-/// stretches that do not overlap are assembled at once (each cell's row is its own).
+/// What `assemble` (the whole system at once, for the tests) does, into a stretch of the system
+/// that holds every cell of `fluid_cells`, so that stretches that do not overlap are assembled at
+/// once (each cell's row is its own).
 pub(super) fn assemble_into(rows: Rows, fields: &Fields, fluid_cells: &[u32], sub_cell: bool) {
     // With no rest density the surface fraction is 1, whose weight `1/1` the cell-centre
     // surface gives too.
