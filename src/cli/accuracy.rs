@@ -32,17 +32,12 @@ use crate::fluid::FluidSystems;
 use crate::fluid::{
     FluidDiagnostics, FluidGrid, FluidSettings, Position, SceneSettings, SloshSettings,
 };
-use crate::sim::scene::resonant_period;
+use crate::sim::scene::{jitter, resonant_period};
 use crate::sim::{SceneKind, StepDiagnostics};
 use bevy::app::FixedMain;
-use bevy::prelude::{FixedUpdate, IntoScheduleConfigs, Query, Res, Vec2};
+use bevy::prelude::{FixedUpdate, IntoScheduleConfigs, Query, Res};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use rand::rngs::StdRng;
-use rand::{RngExt, SeedableRng};
-
-/// Largest start-position jitter of an ensemble member, fraction of the particle radius.
-pub const JITTER: f32 = 0.25;
 /// Dam-break runs per resolution and treatment, each from its own jittered start.
 pub const FRONT_RUNS: u64 = 4;
 /// Fixed steps of the dam-break front measure: its first second.
@@ -174,7 +169,7 @@ pub(super) fn history(
     history_from(kind, resolution, settings, slosh, steps, None)
 }
 
-/// [`history`] with every particle first moved by up to [`JITTER`] of its radius in x and y,
+/// [`history`] with every particle first moved by up to [`JITTER`](crate::sim::scene::JITTER) of its radius in x and y,
 /// drawn from `seed`: one member of an ensemble of runs that differ only in how the water's
 /// continuum was sampled.
 pub(super) fn history_from(
@@ -198,15 +193,13 @@ pub(super) fn history_from(
     }
     if let Some(seed) = seed {
         // The scene spawns in the first step's input stage: move the particles just after it.
-        let mut rng = Some(StdRng::seed_from_u64(seed));
+        let mut seed = Some(seed);
         app.add_systems(
             FixedUpdate,
             (move |grid: Res<FluidGrid>, mut particles: Query<&mut Position>| {
-                let Some(mut rng) = rng.take() else { return };
-                let amp = JITTER * grid.0.particle_radius;
-                for mut p in &mut particles {
-                    p.0 += Vec2::new(rng.random_range(-amp..amp), rng.random_range(-amp..amp));
-                }
+                let Some(seed) = seed.take() else { return };
+                let positions = particles.iter_mut().map(|p| &mut p.into_inner().0);
+                jitter(positions, grid.0.particle_radius, seed);
             })
             .after(FluidSystems::ApplyInput)
             .before(FluidSystems::Prepare),

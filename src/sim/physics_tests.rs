@@ -173,7 +173,7 @@ fn dam_break_front_follows_martin_and_moyce_and_never_moves_back() {
     for (res, seed) in runs {
         let mut sim = scene(SceneKind::DamBreak, res);
         if let Some(seed) = seed {
-            jitter(&mut sim, seed);
+            super::scene::jitter(&mut sim.positions, sim.state.particle_radius, seed);
         }
         // 0.9 s: with the scene's APIC the front reaches the far wall just before 1 s.
         let history = run_for(&mut sim, 0.9, 1.0 / 60.0);
@@ -197,16 +197,6 @@ fn dam_break_front_follows_martin_and_moyce_and_never_moves_back() {
                 w[1].step
             );
         }
-    }
-}
-
-/// Moves every particle of `sim` by up to a quarter radius each way, from `seed`.
-fn jitter(sim: &mut Simulation, seed: u64) {
-    use rand::{RngExt, SeedableRng, rngs::StdRng};
-    let mut rng = StdRng::seed_from_u64(seed);
-    let amp = 0.25 * sim.state.particle_radius;
-    for p in &mut sim.positions {
-        *p += Vec2::new(rng.random_range(-amp..amp), rng.random_range(-amp..amp));
     }
 }
 

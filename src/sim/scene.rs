@@ -159,6 +159,25 @@ pub fn resonant_period(width: f32, depth: f32, gravity: f32) -> f32 {
     2.0 * PI / omega
 }
 
+/// Largest start-position jitter of an ensemble member, fraction of the particle radius.
+pub const JITTER: f32 = 0.25;
+
+/// Moves every position by up to [`JITTER`] of `particle_radius` in x and y, drawn from `seed`
+/// (x then y, position by position): one member of an ensemble of runs that differ only in how
+/// the water's continuum was sampled.
+pub fn jitter<'a>(
+    positions: impl IntoIterator<Item = &'a mut Vec2>,
+    particle_radius: f32,
+    seed: u64,
+) {
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+    let mut rng = StdRng::seed_from_u64(seed);
+    let amp = JITTER * particle_radius;
+    for p in positions {
+        *p += Vec2::new(rng.random_range(-amp..amp), rng.random_range(-amp..amp));
+    }
+}
+
 /// A built scene: grid dimensions, particles, walls, bodies and the parameters to run it with.
 #[derive(Clone, Debug)]
 pub struct Scene {
