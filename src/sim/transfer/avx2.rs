@@ -6,7 +6,7 @@
 //! (Intel since 2013, AMD since 2015); elsewhere the portable loops run. A perf profile put the
 //! portable gather and splat at about 30 ns a particle each at res 200, most of it scalar
 //! bookkeeping: two or three bilinear stencils a particle (float to int, clamps, four weights
-//! each), and for the gather 24 loads from three-float face records. Here the stencils are
+//! each), and for the gather 24 loads from face records. Here the stencils are
 //! computed for eight particles in one go, and the gather loads each pair of neighbouring
 //! records with one load a particle and transposes eight particles' loads into registers
 //! ([`corner_fields`]; hardware gathers were several times slower on AMD's cores); the
@@ -17,7 +17,7 @@
 //! random particles): which CPU ran a step never changes its result.
 
 use super::super::MacGrid;
-use super::Stencils;
+use super::{FaceRecord, Stencils};
 use crate::sim::cpu::has_avx2;
 use glam::Vec2;
 
@@ -192,7 +192,7 @@ unsafe fn stencils_avx2(grid: &MacGrid, positions: &[Vec2], mut f: impl FnMut(us
 
 /// Whether a gather kernel can run here on `faces`: the CPU has AVX2 and both face arrays hold
 /// a record for every cell of the grid, which is all the kernels index.
-fn gathers_here(grid: &MacGrid, faces: (&[[f32; 3]], &[[f32; 3]])) -> bool {
+fn gathers_here(grid: &MacGrid, faces: (&[FaceRecord], &[FaceRecord])) -> bool {
     let cells = grid.nx * grid.ny;
     let fits = faces.0.len() >= cells && faces.1.len() >= cells && grid.nx >= 2 && grid.ny >= 2;
     fits && has_avx2()
@@ -203,7 +203,7 @@ fn gathers_here(grid: &MacGrid, faces: (&[[f32; 3]], &[[f32; 3]])) -> bool {
 /// portable loop.
 pub(super) fn gather(
     grid: &MacGrid,
-    faces: (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     flip_ratio: f32,
@@ -244,7 +244,7 @@ pub(super) fn gather(
 /// profile put them at 14% of a res-200 step on one core.
 ///
 /// # Safety
-/// The CPU must have AVX2, and `faces` must point at one three-float record for each of the
+/// The CPU must have AVX2, and `faces` must point at one four-float record for each of the
 /// grid's `nx × ny` cells.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -270,10 +270,11 @@ unsafe fn component(
 
 /// The three fields of the four corner records of eight stencils whose lower-left nodes are `c`
 /// (`[corner][field]`, corners `c`, `c + 1`, `c + nx`, `c + nx + 1`), loaded a pair of neighbouring
-/// records at a time and transposed into one register per corner and field.
+/// records (eight floats, [`FaceRecord`]) at a time and transposed into one register per corner
+/// and field.
 ///
 /// # Safety
-/// The CPU must have AVX2; `faces` must point at one three-float record for each of the grid's
+/// The CPU must have AVX2; `faces` must point at one four-float record for each of the grid's
 /// cells, and `c` be clamped as [`bilinear8`] clamps it (so `c + nx + 1` is a cell).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -286,23 +287,21 @@ pub(super) unsafe fn corner_fields(
     let mut lower_left = [0i32; 8];
     // SAFETY: a store of eight integers into a local array of eight.
     unsafe { _mm256_storeu_si256(lower_left.as_mut_ptr() as *mut __m256i, c) };
-    // The first six floats: two records.
-    let pair = _mm256_setr_epi32(-1, -1, -1, -1, -1, -1, 0, 0);
     let rows = |offset: i32| -> [__m256; 8] {
         std::array::from_fn(|p| {
-            let at = (3 * (lower_left[p] + offset)) as usize;
+            let at = (4 * (lower_left[p] + offset)) as usize;
             // SAFETY: `c + nx + 1 ≤ (nx − 1) + (ny − 1)·nx < nx·ny` by the clamps, so both
-            // records read (`c + offset` and the next) are inside `faces` (the caller's
-            // contract); the masked-off lanes are not read.
-            unsafe { _mm256_maskload_ps(faces.add(at), pair) }
+            // records read (`c + offset` and the next, eight floats) are inside `faces` (the
+            // caller's contract).
+            unsafe { _mm256_loadu_ps(faces.add(at)) }
         })
     };
     let (lower, upper) = (transpose8(rows(0)), transpose8(rows(nx)));
     [
         [lower[0], lower[1], lower[2]],
-        [lower[3], lower[4], lower[5]],
+        [lower[4], lower[5], lower[6]],
         [upper[0], upper[1], upper[2]],
-        [upper[3], upper[4], upper[5]],
+        [upper[4], upper[5], upper[6]],
     ]
 }
 
@@ -353,7 +352,7 @@ fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 
 #[target_feature(enable = "avx2")]
 unsafe fn gather_avx2(
     grid: &MacGrid,
-    faces: (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     flip_ratio: f32,
@@ -385,7 +384,7 @@ unsafe fn gather_avx2(
 #[target_feature(enable = "avx2")]
 unsafe fn each_eight(
     grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    (u_faces, v_faces): (&[FaceRecord], &[FaceRecord]),
     points: &[Vec2],
     values: &mut [Vec2],
     f: impl Fn(std::arch::x86_64::__m256, [std::arch::x86_64::__m256; 3]) -> std::arch::x86_64::__m256,
@@ -426,7 +425,7 @@ unsafe fn each_eight(
 /// the CPU lacks AVX2.
 pub(super) fn sample(
     grid: &MacGrid,
-    faces: (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[FaceRecord], &[FaceRecord]),
     points: &[Vec2],
     out: &mut [Vec2],
 ) -> usize {
@@ -456,7 +455,7 @@ pub(super) fn sample(
 #[target_feature(enable = "avx2")]
 unsafe fn sample_avx2(
     grid: &MacGrid,
-    faces: (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[FaceRecord], &[FaceRecord]),
     points: &[Vec2],
     out: &mut [Vec2],
 ) {

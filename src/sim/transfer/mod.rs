@@ -42,6 +42,15 @@ struct ChunkSplat {
 
 /// Per-chunk accumulators for the particle-to-grid splats, reused between steps.
 ///
+/// A face as the gather reads it: `(known, known·x, known·Δx, 0)`, `known` being 1 for a face
+/// next to fluid or solid, `x` the face's velocity and `Δx` its change in the projection.
+///
+/// The fourth float is padding, so that a face and its right-hand neighbour are 32 bytes that
+/// one AVX2 load reads whole ([`avx2`]'s `corner_fields`). With three-float records the pair
+/// took a masked load of six floats, which on a Zen 1 host cost half the gather's and the
+/// midpoint moves' time (res 200, one core, 2026-12-24: 9.1 → 5.0 ms a step for the gather).
+pub(crate) type FaceRecord = [f32; 4];
+
 /// Particles are in hash order (see [`super::particle_hash::sort_particles`]), so each of the
 /// [`CHUNKS`] contiguous particle ranges covers a horizontal band of the tank and its
 /// accumulator is only that band: merging costs about one grid's worth of additions.
@@ -52,9 +61,9 @@ pub struct SplatBuffers {
     /// (the density stage then only merges it).
     density_ready: bool,
     /// Per-face `(known, u, Δu)` for the gather, rebuilt after each projection.
-    u_faces: Vec<[f32; 3]>,
+    u_faces: Vec<FaceRecord>,
     /// Per-face `(known, v, Δv)`.
-    v_faces: Vec<[f32; 3]>,
+    v_faces: Vec<FaceRecord>,
     /// Each band's fluid cells while the fluid list is collected in bands.
     lists: Vec<Vec<u32>>,
 }

@@ -269,7 +269,7 @@ fn grid_to_particles_is_the_same_on_any_executor() {
         assert_ne!(serial.0, velocities, "{transfer:?}: nothing was gathered");
         // Packed again into buffers of the wrong length, the records are the same.
         let mut reused = SplatBuffers::default();
-        reused.u_faces.resize(7, [9.0; 3]);
+        reused.u_faces.resize(7, [9.0; 4]);
         let again = gather(
             &grid,
             &mut reused,

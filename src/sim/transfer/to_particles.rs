@@ -4,7 +4,7 @@
 use super::super::advection::Flow;
 use super::super::parallel::{CHUNKS, Executor, Job, chunk_bounds, split_at_bounds};
 use super::super::{CellType, MacGrid, Transfer};
-use super::{SplatBuffers, avx2, bilinear};
+use super::{FaceRecord, SplatBuffers, avx2, bilinear};
 use glam::{Mat2, Vec2};
 
 /// Moves the projected grid velocities back to the particles.
@@ -56,8 +56,8 @@ pub fn grid_to_particles(
 }
 
 /// Packs each face as `(known, known·u, known·(u − u_prev))`, `known` being 1 for a face next
-/// to fluid or solid: the gather then reads one 12-byte record a face, with no branches on the
-/// cell types. Both grids are packed in [`CHUNKS`] ranges of cells on `exec` (1.7 MB of records
+/// to fluid or solid: the gather then reads one 16-byte record a face ([`FaceRecord`]), with no
+/// branches on the cell types. Both grids are packed in [`CHUNKS`] ranges of cells on `exec` (2.3 MB of records
 /// a sub-step at res 200); each record depends only on its own face, so any cut gives the same.
 fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers, exec: &impl Executor) {
     let (nx, n) = (grid.nx, grid.len());
@@ -68,7 +68,7 @@ fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers, exec: &impl Executor) 
         (&mut buffers.u_faces, &grid.u[..], &grid.u_prev[..], 1),
         (&mut buffers.v_faces, &grid.v[..], &grid.v_prev[..], nx),
     ] {
-        faces.resize(n, [0.0; 3]);
+        faces.resize(n, [0.0; 4]);
         for (k, out) in split_at_bounds(faces, &bounds).into_iter().enumerate() {
             let first = bounds[k];
             jobs.push(Box::new(move || {
@@ -77,9 +77,9 @@ fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers, exec: &impl Executor) 
                     let known =
                         t[c] != CellType::Air || (c >= step && t[c - step] != CellType::Air);
                     *record = if known {
-                        [1.0, field[c], field[c] - prev[c]]
+                        [1.0, field[c], field[c] - prev[c], 0.0]
                     } else {
-                        [0.0; 3]
+                        [0.0; 4]
                     };
                 }
             }));
@@ -90,7 +90,7 @@ fn pack_faces(grid: &MacGrid, buffers: &mut SplatBuffers, exec: &impl Executor) 
 
 /// `(Σ w·known·x, Σ w·known·Δx) / Σ w·known` over a face record stencil, if any face is known.
 #[inline(always)]
-fn gather_faces(faces: &[[f32; 3]], c: usize, nx: usize, w: [f32; 4]) -> Option<(f32, f32)> {
+fn gather_faces(faces: &[FaceRecord], c: usize, nx: usize, w: [f32; 4]) -> Option<(f32, f32)> {
     let f = [faces[c], faces[c + 1], faces[c + nx], faces[c + nx + 1]];
     let (mut ws, mut value, mut delta) = (0.0f32, 0.0f32, 0.0f32);
     for k in 0..4 {
@@ -105,7 +105,7 @@ fn gather_faces(faces: &[[f32; 3]], c: usize, nx: usize, w: [f32; 4]) -> Option<
 /// where the CPU has it (bit-identical to the portable loop, which does the rest).
 fn gather_flip(
     grid: &MacGrid,
-    faces: (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     flip_ratio: f32,
@@ -123,7 +123,7 @@ fn gather_flip(
 /// The PIC/FLIP gather, one particle at a time: the reference the AVX2 kernel matches.
 pub(super) fn gather_flip_portable(
     grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    (u_faces, v_faces): (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     flip_ratio: f32,
@@ -144,7 +144,7 @@ pub(super) fn gather_flip_portable(
 #[inline(always)]
 fn gather_at(
     grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    (u_faces, v_faces): (&[FaceRecord], &[FaceRecord]),
     p: Vec2,
 ) -> [Option<(f32, f32)>; 2] {
     let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
@@ -161,7 +161,7 @@ fn gather_at(
 /// that is not known adds exact zeros, so this is the sum over the known faces alone.
 #[inline(always)]
 fn gather_faces_apic(
-    faces: &[[f32; 3]],
+    faces: &[FaceRecord],
     c: usize,
     nx: usize,
     w: [f32; 4],
@@ -188,7 +188,7 @@ fn gather_faces_apic(
 /// where the CPU has it (bit-identical to the portable loop, which does the rest).
 fn gather_apic(
     grid: &MacGrid,
-    faces: (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
@@ -207,7 +207,7 @@ fn gather_apic(
 /// (the reference the AVX2 kernel matches).
 pub(super) fn gather_apic_portable(
     grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    (u_faces, v_faces): (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
@@ -269,9 +269,9 @@ impl SplatBuffers {
         for ((&u, &v), &k) in flow.u.iter().zip(&flow.v).zip(&flow.known) {
             let record = |bit: u8, x: f32| {
                 if k & bit != 0 {
-                    [1.0, x, 0.0]
+                    [1.0, x, 0.0, 0.0]
                 } else {
-                    [0.0; 3]
+                    [0.0; 4]
                 }
             };
             self.u_faces.push(record(1, u));

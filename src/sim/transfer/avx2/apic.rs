@@ -3,10 +3,12 @@
 //! APIC (Jiang et al. 2015) reads back, besides the velocity, the gradient of the renormalised
 //! interpolant `Σ w·u / Σ w` over the faces that carry information, which doubles the sums of the
 //! PIC/FLIP gather and made the scalar loop about three times as slow as that kernel. As there,
-//! the face records come through hardware gathers, and every sum is formed in the portable
-//! loop's order without fused multiply-adds, so both give bit-identical results.
+//! the face records come two at a time through plain loads and a transpose (`corner_fields`),
+//! and every sum is formed in the portable loop's order without fused multiply-adds, so both
+//! give bit-identical results.
 
 use super::super::super::MacGrid;
+use super::super::FaceRecord;
 use glam::{Mat2, Vec2};
 
 /// Gathers the longest multiple of eight particles from the start of `positions` with AVX2,
@@ -14,7 +16,7 @@ use glam::{Mat2, Vec2};
 /// CPU lacks AVX2, leaving every particle to the portable loop.
 pub(in super::super) fn gather_apic(
     grid: &MacGrid,
-    faces: (&[[f32; 3]], &[[f32; 3]]),
+    faces: (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
@@ -50,7 +52,7 @@ pub(in super::super) fn gather_apic(
 /// `MacGrid::stencil_with_gradient`; `mask` is set where some face around the particle is known.
 ///
 /// # Safety
-/// The CPU must have AVX2, and `faces` must point at one three-float record for each of the
+/// The CPU must have AVX2, and `faces` must point at one four-float record for each of the
 /// grid's `nx × ny` cells.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -103,7 +105,7 @@ unsafe fn component(
 #[target_feature(enable = "avx2")]
 unsafe fn gather_apic_avx2(
     grid: &MacGrid,
-    (u_faces, v_faces): (&[[f32; 3]], &[[f32; 3]]),
+    (u_faces, v_faces): (&[FaceRecord], &[FaceRecord]),
     positions: &[Vec2],
     velocities: &mut [Vec2],
     affine: &mut [Mat2],
@@ -169,13 +171,13 @@ mod tests {
         let n = grid.nx * grid.ny;
         // Faces: a third unknown (whole stencils of them too), some zeros of both signs.
         let record = |rng: &mut StdRng| match rng.random_range(0..6) {
-            0 | 1 => [0.0, 0.0, 0.0],
-            2 => [1.0, -0.0, 0.0],
-            _ => [1.0, rng.random_range(-3.0..3.0), 0.0],
+            0 | 1 => [0.0; 4],
+            2 => [1.0, -0.0, 0.0, 0.0],
+            _ => [1.0, rng.random_range(-3.0..3.0), 0.0, 0.0],
         };
-        let mut u_faces: Vec<[f32; 3]> = (0..n).map(|_| record(&mut rng)).collect();
-        let v_faces: Vec<[f32; 3]> = (0..n).map(|_| record(&mut rng)).collect();
-        u_faces[..4 * grid.nx].fill([0.0; 3]);
+        let mut u_faces: Vec<FaceRecord> = (0..n).map(|_| record(&mut rng)).collect();
+        let v_faces: Vec<FaceRecord> = (0..n).map(|_| record(&mut rng)).collect();
+        u_faces[..4 * grid.nx].fill([0.0; 4]);
         let size = Vec2::new(grid.nx as f32, grid.ny as f32) * grid.cell_size;
         let mut positions: Vec<Vec2> = (0..20_003)
             .map(|_| Vec2::new(rng.random_range(0.0..size.x), rng.random_range(0.0..size.y)))

@@ -13,11 +13,12 @@ fn avx2_grid_velocity_samples_match_the_portable_ones_bit_for_bit() {
     let n = grid.nx * grid.ny;
     // A third of the faces unknown, so that some points keep their fallback's components.
     let record = |rng: &mut StdRng| match rng.random_range(0..3) {
-        0 => [0.0, 0.0, 0.0],
+        0 => [0.0; 4],
         _ => [
             1.0,
             rng.random_range(-3.0..3.0),
             rng.random_range(-0.5..0.5),
+            0.0,
         ],
     };
     let buffers = super::super::SplatBuffers {
@@ -69,16 +70,17 @@ fn avx2_gather_matches_the_portable_loop_bit_for_bit() {
     let n = grid.nx * grid.ny;
     // Faces: a third unknown, the rest random values and changes; some zeros of both signs.
     let record = |rng: &mut StdRng| match rng.random_range(0..6) {
-        0 | 1 => [0.0, 0.0, 0.0],
-        2 => [1.0, -0.0, 0.0],
+        0 | 1 => [0.0; 4],
+        2 => [1.0, -0.0, 0.0, 0.0],
         _ => [
             1.0,
             rng.random_range(-3.0..3.0),
             rng.random_range(-0.5..0.5),
+            0.0,
         ],
     };
-    let u_faces: Vec<[f32; 3]> = (0..n).map(|_| record(&mut rng)).collect();
-    let v_faces: Vec<[f32; 3]> = (0..n).map(|_| record(&mut rng)).collect();
+    let u_faces: Vec<FaceRecord> = (0..n).map(|_| record(&mut rng)).collect();
+    let v_faces: Vec<FaceRecord> = (0..n).map(|_| record(&mut rng)).collect();
     // Particles inside the tank, on its walls and on exact cell boundaries.
     let size = Vec2::new(grid.nx as f32, grid.ny as f32) * grid.cell_size;
     let mut positions: Vec<Vec2> = (0..20_003)
