@@ -159,7 +159,7 @@ pub(super) fn reset_types(types: &mut [CellType], solid: &[bool]) {
 }
 
 /// Lists the fluid cells in index order.
-pub(super) fn collect_fluid_cells(grid: &mut MacGrid) {
+fn collect_fluid_cells(grid: &mut MacGrid) {
     collect_fluid_cells_on(grid, &mut Vec::new(), &[0, grid.ny], &Serial);
 }
 
