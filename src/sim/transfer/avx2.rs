@@ -27,10 +27,15 @@ pub(super) use apic::gather_apic;
 /// Calls `f(k, stencils)` for the longest multiple of eight particles from the start of
 /// `positions`, in order, with their stencils computed eight at a time, and returns how many
 /// that was: zero where the CPU lacks AVX2, leaving every particle to the portable loop.
+///
+/// The kernel fills eight stencils at a time and `f` runs here, in the caller's code, so the
+/// compiler inlines the splat's additions into the caller's loop; called from inside the kernel,
+/// `f` stayed a call per particle.
+#[inline(always)]
 pub(super) fn for_each_stencil(
     grid: &MacGrid,
     positions: &[Vec2],
-    f: impl FnMut(usize, &Stencils),
+    mut f: impl FnMut(usize, &Stencils),
 ) -> usize {
     if !(has_avx2() && grid.nx >= 2 && grid.ny >= 2) {
         return 0;
@@ -38,13 +43,25 @@ pub(super) fn for_each_stencil(
     #[cfg(target_arch = "x86_64")]
     {
         let n = positions.len() / 8 * 8;
-        // SAFETY: the CPU has AVX2 (checked above).
-        unsafe { stencils_avx2(grid, &positions[..n], f) };
+        let none = (0, [0.0; 4]);
+        let mut eight = [Stencils {
+            cell: 0,
+            u: none,
+            v: none,
+            d: none,
+        }; 8];
+        for (block, p8) in positions[..n].chunks_exact(8).enumerate() {
+            // SAFETY: the CPU has AVX2 (checked above).
+            unsafe { stencils8(grid, p8, &mut eight) };
+            for (k, s) in eight.iter().enumerate() {
+                f(block * 8 + k, s);
+            }
+        }
         n
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = f;
+        let _ = (positions, &mut f);
         0
     }
 }
@@ -134,13 +151,13 @@ fn load8(
     }
 }
 
-/// The splat's stencils for eight particles at a time.
+/// The splat's stencils of the eight particles `p8`, into `out`.
 ///
 /// # Safety
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn stencils_avx2(grid: &MacGrid, positions: &[Vec2], mut f: impl FnMut(usize, &Stencils)) {
+unsafe fn stencils8(grid: &MacGrid, p8: &[Vec2], out: &mut [Stencils; 8]) {
     use std::arch::x86_64::*;
     let (nx, ny) = (grid.nx as i32, grid.ny as i32);
     let inv = _mm256_set1_ps(grid.inv_cell_size);
@@ -166,27 +183,24 @@ unsafe fn stencils_avx2(grid: &MacGrid, positions: &[Vec2], mut f: impl FnMut(us
         }
         out
     };
-    for (block, p8) in positions.chunks_exact(8).enumerate() {
-        let (gx, gy) = load8(p8, inv);
-        let (cu, wu) = bilinear8(gx, _mm256_sub_ps(gy, half), nx, ny);
-        let (cv, wv) = bilinear8(_mm256_sub_ps(gx, half), gy, nx, ny);
-        let (cd, wd) = bilinear8(_mm256_sub_ps(gx, half), _mm256_sub_ps(gy, half), nx, ny);
-        let cell = _mm256_add_epi32(
-            clamp_cell(gx, nx - 1),
-            _mm256_mullo_epi32(clamp_cell(gy, ny - 1), _mm256_set1_epi32(nx)),
-        );
-        let (cu, cv, cd, cell) = (store_i(cu), store_i(cv), store_i(cd), store_i(cell));
-        let (wu, wv, wd) = (store_w(wu), store_w(wv), store_w(wd));
-        for k in 0..8 {
-            let lane = |w: &[[f32; 8]; 4]| [w[0][k], w[1][k], w[2][k], w[3][k]];
-            let s = Stencils {
-                cell: cell[k] as usize,
-                u: (cu[k] as usize, lane(&wu)),
-                v: (cv[k] as usize, lane(&wv)),
-                d: (cd[k] as usize, lane(&wd)),
-            };
-            f(block * 8 + k, &s);
-        }
+    let (gx, gy) = load8(p8, inv);
+    let (cu, wu) = bilinear8(gx, _mm256_sub_ps(gy, half), nx, ny);
+    let (cv, wv) = bilinear8(_mm256_sub_ps(gx, half), gy, nx, ny);
+    let (cd, wd) = bilinear8(_mm256_sub_ps(gx, half), _mm256_sub_ps(gy, half), nx, ny);
+    let cell = _mm256_add_epi32(
+        clamp_cell(gx, nx - 1),
+        _mm256_mullo_epi32(clamp_cell(gy, ny - 1), _mm256_set1_epi32(nx)),
+    );
+    let (cu, cv, cd, cell) = (store_i(cu), store_i(cv), store_i(cd), store_i(cell));
+    let (wu, wv, wd) = (store_w(wu), store_w(wv), store_w(wd));
+    for (k, s) in out.iter_mut().enumerate() {
+        let lane = |w: &[[f32; 8]; 4]| [w[0][k], w[1][k], w[2][k], w[3][k]];
+        *s = Stencils {
+            cell: cell[k] as usize,
+            u: (cu[k] as usize, lane(&wu)),
+            v: (cv[k] as usize, lane(&wv)),
+            d: (cd[k] as usize, lane(&wd)),
+        };
     }
 }
 
