@@ -40,8 +40,6 @@ struct ChunkSplat {
     occupied: Vec<bool>,
 }
 
-/// Per-chunk accumulators for the particle-to-grid splats, reused between steps.
-///
 /// A face as the gather reads it: `(known, known·x, known·Δx, 0)`, `known` being 1 for a face
 /// next to fluid or solid, `x` the face's velocity and `Δx` its change in the projection.
 ///
@@ -51,6 +49,8 @@ struct ChunkSplat {
 /// midpoint moves' time (res 200, one core, 2026-12-24: 9.1 → 5.0 ms a step for the gather).
 pub(crate) type FaceRecord = [f32; 4];
 
+/// Per-chunk accumulators for the particle-to-grid splats, reused between steps.
+///
 /// Particles are in hash order (see [`super::particle_hash::sort_particles`]), so each of the
 /// [`CHUNKS`] contiguous particle ranges covers a horizontal band of the tank and its
 /// accumulator is only that band: merging costs about one grid's worth of additions.
@@ -60,9 +60,10 @@ pub struct SplatBuffers {
     /// Whether the last velocity splat also left the density of these particles in the chunks
     /// (the density stage then only merges it).
     density_ready: bool,
-    /// Per-face `(known, u, Δu)` for the gather, rebuilt after each projection.
+    /// Per-face `(known, u, Δu, 0)` for the gather ([`FaceRecord`]), rebuilt after each
+    /// projection.
     u_faces: Vec<FaceRecord>,
-    /// Per-face `(known, v, Δv)`.
+    /// Per-face `(known, v, Δv, 0)`.
     v_faces: Vec<FaceRecord>,
     /// Each band's fluid cells while the fluid list is collected in bands.
     lists: Vec<Vec<u32>>,
@@ -234,7 +235,6 @@ fn splat_velocities<const APIC: bool>(
     affine: &[Mat2],
 ) {
     let nx = grid.nx;
-    let h = grid.cell_size;
     let (lo, len) = band(grid, positions);
     acc.row0 = lo;
     for a in [&mut acc.u, &mut acc.v] {
@@ -246,40 +246,58 @@ fn splat_velocities<const APIC: bool>(
     acc.occupied.clear();
     acc.occupied.resize(len, false);
     let at = lo * nx;
+    // The additions are one inlined function, so that both loops below get them in line
+    // rather than a call a particle (a closure called from two places was not inlined).
     let mut add = |k: usize, s: &Stencils| {
-        let (p, vel) = (positions[k], velocities[k]);
-        acc.occupied[s.cell - at] = true;
-        let ((cu, wu), (cv, wv), (cd, wd)) = (s.u, s.v, s.d);
-        let (u, v, d) = (
-            &mut acc.u[cu - at..cu - at + nx + 2],
-            &mut acc.v[cv - at..cv - at + nx + 2],
-            &mut acc.density[cd - at..cd - at + nx + 2],
-        );
-        let (mut du, mut dv) = ([vel.x; 4], [vel.y; 4]);
-        if APIC {
-            // The stencils' lower-left nodes as `(i, j)`, found again from the position rather
-            // than by dividing the indices by `nx` (eight integer divisions a particle).
-            let a = affine[k];
-            let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
-            let (iu, ju) = lower_left(grid, gx, gy - 0.5);
-            let (iv, jv) = lower_left(grid, gx - 0.5, gy);
-            debug_assert_eq!(cu, iu as usize + ju as usize * nx);
-            debug_assert_eq!(cv, iv as usize + jv as usize * nx);
-            for (n, (di, dj)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
-                let node = Vec2::new((iu + di) as f32, (ju + dj) as f32 + 0.5) * h;
-                du[n] += a.x_axis.dot(node - p);
-                let node = Vec2::new((iv + di) as f32 + 0.5, (jv + dj) as f32) * h;
-                dv[n] += a.y_axis.dot(node - p);
-            }
-        }
-        add_pairs(u, nx, wu, du);
-        add_pairs(v, nx, wv, dv);
-        add_weights(d, nx, wd);
+        let a = if APIC { affine[k] } else { Mat2::ZERO };
+        splat_one::<APIC>(grid, acc, at, positions[k], velocities[k], a, s);
     };
     let done = avx2::for_each_stencil(grid, positions, &mut add);
     for (k, &p) in positions.iter().enumerate().skip(done) {
         add(k, &stencils(grid, p));
     }
+}
+
+/// One particle's share of [`splat_velocities`]: at `p` with velocity `vel` (and APIC's affine
+/// velocity `a`), through its stencils `s`, into the band accumulator `acc` that starts at cell
+/// `at`.
+#[inline(always)]
+fn splat_one<const APIC: bool>(
+    grid: &MacGrid,
+    acc: &mut ChunkSplat,
+    at: usize,
+    p: Vec2,
+    vel: Vec2,
+    a: Mat2,
+    s: &Stencils,
+) {
+    let (nx, h) = (grid.nx, grid.cell_size);
+    acc.occupied[s.cell - at] = true;
+    let ((cu, wu), (cv, wv), (cd, wd)) = (s.u, s.v, s.d);
+    let (u, v, d) = (
+        &mut acc.u[cu - at..cu - at + nx + 2],
+        &mut acc.v[cv - at..cv - at + nx + 2],
+        &mut acc.density[cd - at..cd - at + nx + 2],
+    );
+    let (mut du, mut dv) = ([vel.x; 4], [vel.y; 4]);
+    if APIC {
+        // The stencils' lower-left nodes as `(i, j)`, found again from the position rather
+        // than by dividing the indices by `nx` (eight integer divisions a particle).
+        let (gx, gy) = (p.x * grid.inv_cell_size, p.y * grid.inv_cell_size);
+        let (iu, ju) = lower_left(grid, gx, gy - 0.5);
+        let (iv, jv) = lower_left(grid, gx - 0.5, gy);
+        debug_assert_eq!(cu, iu as usize + ju as usize * nx);
+        debug_assert_eq!(cv, iv as usize + jv as usize * nx);
+        for (n, (di, dj)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+            let node = Vec2::new((iu + di) as f32, (ju + dj) as f32 + 0.5) * h;
+            du[n] += a.x_axis.dot(node - p);
+            let node = Vec2::new((iv + di) as f32 + 0.5, (jv + dj) as f32) * h;
+            dv[n] += a.y_axis.dot(node - p);
+        }
+    }
+    add_pairs(u, nx, wu, du);
+    add_pairs(v, nx, wv, dv);
+    add_weights(d, nx, wd);
 }
 
 /// Adds `(w·value, w)` of the four corners of a bilinear stencil to the face accumulators `acc`
