@@ -172,9 +172,9 @@ pub(super) fn history(
     history_from(kind, resolution, settings, slosh, steps, None)
 }
 
-/// [`history`] with every particle first moved by up to [`JITTER`](crate::sim::scene::JITTER) of its radius in x and y,
-/// drawn from `seed`: one member of an ensemble of runs that differ only in how the water's
-/// continuum was sampled.
+/// [`history`] with every particle first moved by up to
+/// [`JITTER`](crate::sim::scene::JITTER) of its radius in x and y, drawn from `seed`: one member
+/// of an ensemble of runs that differ only in how the water's continuum was sampled.
 pub(super) fn history_from(
     kind: SceneKind,
     resolution: u32,

@@ -66,6 +66,21 @@ pub(super) fn for_each_stencil(
     }
 }
 
+/// `(v as i32).clamp(0, hi)` in each lane: truncation equals the saturating cast for every
+/// coordinate inside the grid, which is where collisions keep the particles.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn clamp_index8(v: std::arch::x86_64::__m256, hi: i32) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    _mm256_min_epi32(
+        _mm256_max_epi32(_mm256_cvttps_epi32(v), _mm256_setzero_si256()),
+        _mm256_set1_epi32(hi),
+    )
+}
+
 /// The bilinear stencil of eight points at grid coordinates `(fx, fy)`: the lower-left node's
 /// index and the four weights, as the portable `bilinear` computes them.
 ///
@@ -102,15 +117,8 @@ fn bilinear8_parts(
 ) {
     use std::arch::x86_64::*;
     let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
-    // `(f as i32).clamp(0, n − 2)`; truncation equals the saturating cast for every coordinate
-    // inside the grid, which is where collisions keep the particles.
-    let clamp_i = |v: __m256, hi: i32| {
-        _mm256_min_epi32(
-            _mm256_max_epi32(_mm256_cvttps_epi32(v), _mm256_setzero_si256()),
-            _mm256_set1_epi32(hi),
-        )
-    };
-    let (ix, iy) = (clamp_i(fx, nx - 2), clamp_i(fy, ny - 2));
+    // `(f as i32).clamp(0, n − 2)`.
+    let (ix, iy) = (clamp_index8(fx, nx - 2), clamp_index8(fy, ny - 2));
     // `(f − i as f32).clamp(0.0, 1.0)`.
     let frac = |v: __m256, i: __m256i| {
         _mm256_min_ps(
@@ -151,24 +159,17 @@ fn load8(
     }
 }
 
-/// The splat's stencils of the eight particles `p8`, into `out`.
+/// The splat's stencils of the eight particles `p8`, into `eight`.
 ///
 /// # Safety
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn stencils8(grid: &MacGrid, p8: &[Vec2], out: &mut [Stencils; 8]) {
+unsafe fn stencils8(grid: &MacGrid, p8: &[Vec2], eight: &mut [Stencils; 8]) {
     use std::arch::x86_64::*;
     let (nx, ny) = (grid.nx as i32, grid.ny as i32);
     let inv = _mm256_set1_ps(grid.inv_cell_size);
     let half = _mm256_set1_ps(0.5);
-    // `(g as isize).clamp(0, n − 1)`: the cell holding the centre.
-    let clamp_cell = |v: __m256, hi: i32| {
-        _mm256_min_epi32(
-            _mm256_max_epi32(_mm256_cvttps_epi32(v), _mm256_setzero_si256()),
-            _mm256_set1_epi32(hi),
-        )
-    };
     let store_i = |v: __m256i| {
         let mut out = [0i32; 8];
         // SAFETY: a store of eight integers into a local array of eight.
@@ -187,13 +188,14 @@ unsafe fn stencils8(grid: &MacGrid, p8: &[Vec2], out: &mut [Stencils; 8]) {
     let (cu, wu) = bilinear8(gx, _mm256_sub_ps(gy, half), nx, ny);
     let (cv, wv) = bilinear8(_mm256_sub_ps(gx, half), gy, nx, ny);
     let (cd, wd) = bilinear8(_mm256_sub_ps(gx, half), _mm256_sub_ps(gy, half), nx, ny);
+    // `(g as isize).clamp(0, n − 1)`: the cell holding the centre.
     let cell = _mm256_add_epi32(
-        clamp_cell(gx, nx - 1),
-        _mm256_mullo_epi32(clamp_cell(gy, ny - 1), _mm256_set1_epi32(nx)),
+        clamp_index8(gx, nx - 1),
+        _mm256_mullo_epi32(clamp_index8(gy, ny - 1), _mm256_set1_epi32(nx)),
     );
     let (cu, cv, cd, cell) = (store_i(cu), store_i(cv), store_i(cd), store_i(cell));
     let (wu, wv, wd) = (store_w(wu), store_w(wv), store_w(wd));
-    for (k, s) in out.iter_mut().enumerate() {
+    for (k, s) in eight.iter_mut().enumerate() {
         let lane = |w: &[[f32; 8]; 4]| [w[0][k], w[1][k], w[2][k], w[3][k]];
         *s = Stencils {
             cell: cell[k] as usize,
