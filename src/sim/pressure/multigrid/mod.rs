@@ -19,7 +19,8 @@
 //!   then red after it. With `R = Pᵀ` and a coarsest solve of equally mirrored sweeps, the V-cycle
 //!   is a symmetric linear operator, which CG requires.
 //! - **Parallel and deterministic.** Within one colour no cell reads another of its colour, so a
-//!   sweep can be cut into bands of rows on any executor with bit-identical results; restriction
+//!   sweep can be cut into bands of rows on any executor with bit-identical results (one band a
+//!   thread, holding equal shares of the level's fluid: `smooth::bands_of`); restriction
 //!   forms each coarse row alone from the four fine rows that reach it, and prolongation each
 //!   fine row from its two coarse rows (`transfers.rs`: dense rows, with the few stencils that
 //!   bend at solids added after). Only levels big enough to pay
@@ -43,8 +44,9 @@ const SMOOTHING: usize = 2;
 const COARSE_SWEEPS: usize = 12;
 /// Levels stop when a level would have fewer fluid cells than this (or fewer than 4 cells across).
 const COARSEST_CELLS: usize = 64;
-/// Pieces a parallel kernel is cut into (results do not depend on it).
-const PIECES: usize = 8;
+/// Pieces a parallel kernel is cut into, at most (the smoother's bands are one a thread, up to
+/// this); results do not depend on it.
+const PIECES: usize = 16;
 
 // Cell kinds are bit flags, so a coarse cell's vote is the OR of its children's.
 const FLUID: u8 = 1;

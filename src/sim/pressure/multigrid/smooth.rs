@@ -62,17 +62,18 @@ pub(super) fn parallel(level: &Level, exec: &impl Executor, kernels: Kernels) ->
 /// is big; `shared` says whether another band's job may read row `j` meanwhile (the first and
 /// last row of a band, when the bands run in parallel).
 pub(super) fn for_rows(
-    ny: usize,
+    spans: &[[u32; 2]],
     parallel: bool,
     exec: &impl Executor,
     row: impl Fn(usize, bool) + Sync,
 ) {
+    let ny = spans.len();
     if !parallel {
         (1..ny - 1).for_each(|j| row(j, false));
         return;
     }
     let row = &row;
-    let jobs: Vec<Job> = bands_of(ny)
+    let jobs: Vec<Job> = bands_of(spans, exec)
         .map(|(j0, j1)| {
             Box::new(move || (j0..j1).for_each(|j| row(j, j == j0 || j + 1 == j1))) as Job
         })
@@ -94,10 +95,10 @@ pub(super) fn sweep(level: &mut Level, red: bool, exec: &impl Executor) {
 /// [`sweep`] with the given kernels.
 #[cfg(test)]
 fn sweep_with(level: &mut Level, red: bool, exec: &impl Executor, kernels: Kernels) {
-    let (ny, par) = (level.ny, parallel(level, exec, kernels));
+    let par = parallel(level, exec, kernels);
     let half = HalfSweep::new(level, kernels);
     // Jobs write their own rows only (of one colour) and read only the other colour.
-    for_rows(ny, par, exec, |j, shared| {
+    for_rows(half.spans, par, exec, |j, shared| {
         // SAFETY: this row's job alone writes its cells of this colour; whole blocks only
         // where no other job reads the row (`shared`).
         unsafe { half.row(j, red, shared) }
@@ -154,11 +155,11 @@ fn sweep_pair_with(level: &mut Level, red_first: bool, exec: &impl Executor, ker
         return;
     }
     let band = &band;
-    let jobs: Vec<Job> = bands_of(ny)
+    let jobs: Vec<Job> = bands_of(half.spans, exec)
         .map(|(j0, j1)| Box::new(move || band(j0, j1, true)) as Job)
         .collect();
     exec.run(jobs);
-    bands_of(ny).for_each(|(j0, j1)| finish(j0, j1));
+    bands_of(half.spans, exec).for_each(|(j0, j1)| finish(j0, j1));
 }
 
 /// A level's vectors for half-sweeps of single rows.
@@ -229,13 +230,45 @@ impl<'a> HalfSweep<'a> {
     }
 }
 
-/// The bands of rows that [`for_rows`] and [`sweep_pair`] hand out: `(first, end)` of each.
-fn bands_of(ny: usize) -> impl Iterator<Item = (usize, usize)> {
-    let per = (ny - 2).div_ceil(PIECES);
-    (1..ny - 1)
-        .step_by(per)
-        .map(move |j0| (j0, (j0 + per).min(ny - 1)))
+/// The bands of rows that [`for_rows`] and [`sweep_pair`] hand out: `(first, end)` of each, one
+/// for each of `exec`'s threads (at most [`PIECES`]), cut so that each holds about the same
+/// share of the level's span cells (each row also counts [`ROW_COST`] cells, for the rows
+/// without fluid).
+///
+/// Cut by rows alone into a fixed number of bands, the bands above the water were empty: the
+/// tank's water fills the lower half of the grid, so half the jobs had nothing to do and a
+/// half-sweep ran on at most half the threads. No more bands than threads, because a band's
+/// first and last rows take masked stores and their second colour waits for the caller. Any cut
+/// gives the same bits (a job writes only its own rows, of one colour).
+fn bands_of<'a>(
+    spans: &'a [[u32; 2]],
+    exec: &impl Executor,
+) -> impl Iterator<Item = (usize, usize)> + 'a {
+    let ny = spans.len();
+    let pieces = exec.threads().clamp(1, PIECES);
+    let cost = |j: usize| {
+        let [lo, hi] = spans[j];
+        (hi - lo) as usize + ROW_COST
+    };
+    let total: usize = (1..ny - 1).map(cost).sum();
+    let mut j = 1;
+    let mut done = 0;
+    (1..=pieces).map_while(move |k| {
+        if j >= ny - 1 {
+            return None;
+        }
+        let (j0, goal) = (j, total * k / pieces);
+        // At least one row a band; the last band takes what is left.
+        while j < ny - 1 && (j == j0 || done < goal || k == pieces) {
+            done += cost(j);
+            j += 1;
+        }
+        Some((j0, j))
+    })
 }
+
+/// What a row without fluid counts for in [`bands_of`], in span cells: its loop's overhead.
+const ROW_COST: usize = 8;
 
 /// `x ← 0` on the whole level, in [`PIECES`] pieces on `exec` where the level's kernels run
 /// there (the finest level's `x` is about 290 KB at res 200, cleared before every V-cycle).
@@ -274,8 +307,8 @@ fn residual_with(level: &mut Level, exec: &impl Executor, kernels: Kernels) {
         &level.spans[..],
     );
     let fast = kernels.avx2;
-    let (ny, par) = (level.ny, parallel(level, exec, kernels));
-    for_rows(ny, par, exec, |j, _| {
+    let par = parallel(level, exec, kernels);
+    for_rows(spans, par, exec, |j, _| {
         let [lo, hi] = spans[j].map(|v| v as usize);
         if lo >= hi {
             return;

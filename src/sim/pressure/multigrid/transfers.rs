@@ -288,7 +288,7 @@ pub(super) fn prolong(coarse: &Level, fine: &mut Level, exec: &impl Executor) {
     // Each row's job writes that row's fluid cells of `x` only, and reads coarse `x`.
     let x = SharedMut::new(&mut fine.x);
     let par = parallel(fine, exec, Kernels::best(exec));
-    for_rows(fny, par, exec, |j, _| {
+    for_rows(spans, par, exec, |j, _| {
         let [lo, hi] = spans[j].map(|v| v as usize);
         if lo >= hi {
             return;

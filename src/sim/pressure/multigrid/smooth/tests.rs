@@ -165,3 +165,55 @@ fn a_half_sweep_is_gauss_seidel_on_its_colour_only() {
         }
     }
 }
+
+#[test]
+fn bands_share_the_water_not_the_rows_among_the_threads() {
+    // 120 rows, water in the lower 40 (spans of 100 cells), air above: the rows cut evenly
+    // would give the upper two thirds of the threads nothing to do.
+    struct Threads(usize);
+    impl Executor for Threads {
+        fn run<'a>(&self, jobs: Vec<Job<'a>>) {
+            jobs.into_iter().for_each(|job| job());
+        }
+        fn threads(&self) -> usize {
+            self.0
+        }
+    }
+    let spans: Vec<[u32; 2]> = (0..120)
+        .map(|j| {
+            if (1..=40).contains(&j) {
+                [1, 101]
+            } else {
+                [0, 0]
+            }
+        })
+        .collect();
+    for threads in [1, 2, 4, 8, 16, 64] {
+        let bands: Vec<(usize, usize)> = bands_of(&spans, &Threads(threads)).collect();
+        let pieces = threads.min(PIECES);
+        assert_eq!(bands.len(), pieces, "{threads} threads: {bands:?}");
+        // Every row from 1 to ny − 2, once, in order.
+        assert_eq!(bands[0].0, 1);
+        assert_eq!(bands[pieces - 1].1, 119);
+        assert!(
+            bands
+                .windows(2)
+                .all(|w| w[0].1 == w[1].0 && w[0].0 < w[0].1)
+        );
+        // Each band's share of the span cells and rows' cost, within a row's worth.
+        let cost = |(j0, j1): (usize, usize)| -> usize {
+            (j0..j1)
+                .map(|j| (spans[j][1] - spans[j][0]) as usize + ROW_COST)
+                .sum()
+        };
+        let total = cost((1, 119));
+        for &b in &bands {
+            let share = total / pieces;
+            assert!(
+                cost(b).abs_diff(share) <= 108,
+                "{threads} threads: band {b:?} costs {} of {share}",
+                cost(b)
+            );
+        }
+    }
+}
