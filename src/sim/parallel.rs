@@ -189,6 +189,22 @@ pub fn map_ranges<R: Send + Default>(
     out
 }
 
+/// An executor for tests that reports `.0` threads, whatever the machine has, and runs its jobs
+/// on scoped threads: for the cuts that follow the thread count.
+#[cfg(test)]
+pub struct Threads(pub usize);
+
+#[cfg(test)]
+impl Executor for Threads {
+    fn run<'a>(&self, jobs: Vec<Job<'a>>) {
+        ScopedThreads.run(jobs)
+    }
+
+    fn threads(&self) -> usize {
+        self.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,6 +1,6 @@
 //! Tests of the particle hash: neighbour lists, the sort's permutation and its parallel passes.
 
-use super::super::parallel::{ScopedThreads, Serial};
+use super::super::parallel::{Serial, Threads};
 use super::*;
 
 fn scattered(n: usize) -> Vec<Vec2> {
@@ -48,18 +48,6 @@ fn sorting_permutes_particles_into_cell_order_and_keeps_pairs_together() {
         cells.windows(2).all(|w| w[0] <= w[1]),
         "not in row-major cell order"
     );
-}
-
-/// An executor that reports `threads` and runs its jobs on scoped threads.
-struct Threads(usize);
-
-impl Executor for Threads {
-    fn run<'a>(&self, jobs: Vec<Job<'a>>) {
-        ScopedThreads.run(jobs)
-    }
-    fn threads(&self) -> usize {
-        self.0
-    }
 }
 
 /// Particles clumped the way a tank's are (many in few cells, some outside the grid, one

@@ -155,11 +155,13 @@ fn sweep_pair_with(level: &mut Level, red_first: bool, exec: &impl Executor, ker
         return;
     }
     let band = &band;
-    let jobs: Vec<Job> = bands_of(half.spans, exec)
-        .map(|(j0, j1)| Box::new(move || band(j0, j1, true)) as Job)
+    let bands: Vec<(usize, usize)> = bands_of(half.spans, exec).collect();
+    let jobs: Vec<Job> = bands
+        .iter()
+        .map(|&(j0, j1)| Box::new(move || band(j0, j1, true)) as Job)
         .collect();
     exec.run(jobs);
-    bands_of(half.spans, exec).for_each(|(j0, j1)| finish(j0, j1));
+    bands.iter().for_each(|&(j0, j1)| finish(j0, j1));
 }
 
 /// A level's vectors for half-sweeps of single rows.

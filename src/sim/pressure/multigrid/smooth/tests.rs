@@ -2,7 +2,7 @@ use super::super::Multigrid;
 use super::super::tests_support::pool;
 use super::*;
 use crate::sim::CellType;
-use crate::sim::parallel::{ScopedThreads, Serial};
+use crate::sim::parallel::{ScopedThreads, Serial, Threads};
 
 /// The finest level of a pool with holes: air pockets and a solid block inside the water,
 /// so spans hold cells that are not fluid; `x` and `b` pseudo-random on the fluid.
@@ -170,15 +170,6 @@ fn a_half_sweep_is_gauss_seidel_on_its_colour_only() {
 fn bands_share_the_water_not_the_rows_among_the_threads() {
     // 120 rows, water in the lower 40 (spans of 100 cells), air above: the rows cut evenly
     // would give the upper two thirds of the threads nothing to do.
-    struct Threads(usize);
-    impl Executor for Threads {
-        fn run<'a>(&self, jobs: Vec<Job<'a>>) {
-            jobs.into_iter().for_each(|job| job());
-        }
-        fn threads(&self) -> usize {
-            self.0
-        }
-    }
     let spans: Vec<[u32; 2]> = (0..120)
         .map(|j| {
             if (1..=40).contains(&j) {
