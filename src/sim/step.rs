@@ -16,6 +16,7 @@ pub use plan::{
     separation_passes, sorts_in_substep,
 };
 
+use super::cpu::avx2_twins;
 use super::parallel::{Executor, map_chunks2};
 use super::transfer::SplatBuffers;
 use super::{
@@ -267,12 +268,21 @@ pub fn is_finite_particle(position: Vec2, velocity: Vec2) -> bool {
 
 /// Counts particles with a non-finite position or velocity, in parallel chunks. The caller
 /// removes them ([`cull`] for plain vectors; the ECS despawns the entities).
+///
+/// It runs before the first sub-step and after every one, so it is a pass over the particles
+/// as often as the step's stages. A chunk is first tested whole, branch-free and eight floats
+/// at a time ([`all_finite`]); only a chunk that holds a non-finite float is counted particle by
+/// particle. The per-particle count alone took about 20 instructions a particle (4% of a res-200
+/// step's instructions on one core, callgrind).
 pub fn count_non_finite(
     positions: &mut [Vec2],
     velocities: &mut [Vec2],
     exec: &impl Executor,
 ) -> usize {
     map_chunks2(exec, positions, velocities, |_, p, v| {
+        if all_finite(floats(p)) && all_finite(floats(v)) {
+            return 0;
+        }
         p.iter()
             .zip(v.iter())
             .filter(|(p, v)| !is_finite_particle(**p, **v))
@@ -280,6 +290,33 @@ pub fn count_non_finite(
     })
     .into_iter()
     .sum()
+}
+
+/// The coordinates of `v`, `x` then `y` for each vector.
+fn floats(v: &[Vec2]) -> &[f32] {
+    // SAFETY: `Vec2` is `#[repr(C)] { x: f32, y: f32 }` with no padding (glam documents its
+    // layout), so `v.len()` of them are `2 · v.len()` consecutive, initialised `f32`s.
+    unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<f32>(), 2 * v.len()) }
+}
+
+/// Bits of an `f32`'s exponent: all set for infinities and NaNs, and only for them.
+const EXPONENT_BITS: u32 = 0x7f80_0000;
+
+avx2_twins! {
+    /// Whether every float of `xs` is finite (neither infinite nor NaN), eight wide where the
+    /// CPU can.
+    fn all_finite / all_finite_avx2 = all_finite_body(xs: &[f32]) -> bool;
+}
+
+/// [`all_finite`]'s loop: an OR over every float of whether its exponent bits are all set, with
+/// no branch, so that the compiler keeps it in vector registers.
+#[inline(always)]
+fn all_finite_body(xs: &[f32]) -> bool {
+    let mut bad = 0u32;
+    for &x in xs {
+        bad |= ((x.to_bits() & EXPONENT_BITS) == EXPONENT_BITS) as u32;
+    }
+    bad == 0
 }
 
 /// Removes every particle with a non-finite position or velocity from plain vectors, keeping
@@ -291,8 +328,7 @@ pub fn cull(
     affine: &mut Vec<Mat2>,
 ) -> usize {
     let n = positions.len();
-    let mut pairs = positions.iter().zip(velocities.iter());
-    if pairs.all(|(p, v)| is_finite_particle(*p, *v)) {
+    if all_finite(floats(positions)) && all_finite(floats(velocities)) {
         return 0;
     }
     let keep: Vec<bool> = positions

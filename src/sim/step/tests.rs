@@ -153,3 +153,51 @@ fn a_step_replanned_mid_way_covers_its_time_and_never_shrinks_its_plan() {
     assert_eq!(n, 4);
     assert_eq!(capped.remaining, 0.0);
 }
+
+#[test]
+fn every_kind_of_non_finite_coordinate_is_counted_wherever_it_sits() {
+    use crate::sim::parallel::{ScopedThreads, Serial};
+    // Finite extremes stay: the largest float, the smallest subnormal, minus zero.
+    let extremes = [f32::MAX, f32::MIN, f32::from_bits(1), -0.0];
+    let n = 20_000;
+    let fresh = || {
+        let p: Vec<Vec2> = (0..n)
+            .map(|k| Vec2::new(k as f32 * 1e-3, extremes[k % 4]))
+            .collect();
+        (p, vec![Vec2::new(0.5, extremes[3]); n])
+    };
+    let (mut p, mut v) = fresh();
+    assert_eq!(count_non_finite(&mut p, &mut v, &Serial), 0);
+    assert!(all_finite(floats(&p)) && all_finite(floats(&v)));
+    // A NaN, an infinity of either sign, in either coordinate of either vector, at the start,
+    // the end and inside every chunk, on one thread and on several.
+    for bad in [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        for at in [0, 1, 2_499, 9_999, n - 1] {
+            for field in 0..4 {
+                let (mut p, mut v) = fresh();
+                match field {
+                    0 => p[at].x = bad,
+                    1 => p[at].y = bad,
+                    2 => v[at].x = bad,
+                    _ => v[at].y = bad,
+                }
+                assert!(!all_finite(floats(&p)) || !all_finite(floats(&v)));
+                assert_eq!(
+                    count_non_finite(&mut p, &mut v, &Serial),
+                    1,
+                    "{bad} at {at}"
+                );
+                assert_eq!(count_non_finite(&mut p, &mut v, &ScopedThreads), 1);
+                let (mut pv, mut vv, mut a) = (p.clone(), v.clone(), vec![Mat2::ZERO; n]);
+                assert_eq!(cull(&mut pv, &mut vv, &mut a), 1);
+                assert_eq!((pv.len(), vv.len(), a.len()), (n - 1, n - 1, n - 1));
+            }
+        }
+    }
+    // Two in one particle are one particle; two particles are two.
+    let (mut p, mut v) = fresh();
+    p[5] = Vec2::NAN;
+    v[5].x = f32::INFINITY;
+    v[6].y = f32::NAN;
+    assert_eq!(count_non_finite(&mut p, &mut v, &Serial), 2);
+}
