@@ -271,7 +271,7 @@ pub fn is_finite_particle(position: Vec2, velocity: Vec2) -> bool {
 ///
 /// It runs before the first sub-step and after every one, so it is a pass over the particles
 /// as often as the step's stages. A chunk is first tested whole, branch-free and eight floats
-/// at a time ([`all_finite`]); only a chunk that holds a non-finite float is counted particle by
+/// at a time (`all_finite`); only a chunk that holds a non-finite float is counted particle by
 /// particle. The per-particle count alone took about 20 instructions a particle (4% of a res-200
 /// step's instructions on one core, callgrind).
 pub fn count_non_finite(
