@@ -170,7 +170,7 @@ fn every_kind_of_non_finite_coordinate_is_counted_wherever_it_sits() {
     assert_eq!(count_non_finite(&mut p, &mut v, &Serial), 0);
     assert!(all_finite(floats(&p)) && all_finite(floats(&v)));
     // A NaN, an infinity of either sign, in either coordinate of either vector, at the start,
-    // the end and inside every chunk, on one thread and on several.
+    // the end and inside the chunks (of 2,500), on one thread and on several.
     for bad in [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         for at in [0, 1, 2_499, 9_999, n - 1] {
             for field in 0..4 {
