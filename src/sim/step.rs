@@ -271,16 +271,16 @@ pub fn is_finite_particle(position: Vec2, velocity: Vec2) -> bool {
 ///
 /// It runs before the first sub-step and after every one, so it is a pass over the particles
 /// as often as the step's stages. A chunk is first tested whole, branch-free and eight floats
-/// at a time (`all_finite`); only a chunk that holds a non-finite float is counted particle by
-/// particle. The per-particle count alone took about 20 instructions a particle (4% of a res-200
-/// step's instructions on one core, callgrind).
+/// at a time (`all_particles_finite`); only a chunk that holds a non-finite float is counted
+/// particle by particle. The per-particle count alone took about 20 instructions a particle
+/// (3.9% of the instructions of a res-200 tank's first 20 steps on one core, callgrind).
 pub fn count_non_finite(
     positions: &mut [Vec2],
     velocities: &mut [Vec2],
     exec: &impl Executor,
 ) -> usize {
     map_chunks2(exec, positions, velocities, |_, p, v| {
-        if all_finite(floats(p)) && all_finite(floats(v)) {
+        if all_particles_finite(p, v) {
             return 0;
         }
         p.iter()
@@ -290,6 +290,12 @@ pub fn count_non_finite(
     })
     .into_iter()
     .sum()
+}
+
+/// Whether every position and velocity is finite: [`is_finite_particle`] of every particle,
+/// tested over the whole slices at once ([`all_finite`]).
+fn all_particles_finite(positions: &[Vec2], velocities: &[Vec2]) -> bool {
+    all_finite(floats(positions)) && all_finite(floats(velocities))
 }
 
 /// The coordinates of `v`, `x` then `y` for each vector.
@@ -328,7 +334,7 @@ pub fn cull(
     affine: &mut Vec<Mat2>,
 ) -> usize {
     let n = positions.len();
-    if all_finite(floats(positions)) && all_finite(floats(velocities)) {
+    if all_particles_finite(positions, velocities) {
         return 0;
     }
     let keep: Vec<bool> = positions

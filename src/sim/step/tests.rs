@@ -168,7 +168,7 @@ fn every_kind_of_non_finite_coordinate_is_counted_wherever_it_sits() {
     };
     let (mut p, mut v) = fresh();
     assert_eq!(count_non_finite(&mut p, &mut v, &Serial), 0);
-    assert!(all_finite(floats(&p)) && all_finite(floats(&v)));
+    assert!(all_particles_finite(&p, &v));
     // A NaN, an infinity of either sign, in either coordinate of either vector, at the start,
     // the end and inside the chunks (of 2,500), on one thread and on several.
     for bad in [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
@@ -181,7 +181,7 @@ fn every_kind_of_non_finite_coordinate_is_counted_wherever_it_sits() {
                     2 => v[at].x = bad,
                     _ => v[at].y = bad,
                 }
-                assert!(!all_finite(floats(&p)) || !all_finite(floats(&v)));
+                assert!(!all_particles_finite(&p, &v));
                 assert_eq!(
                     count_non_finite(&mut p, &mut v, &Serial),
                     1,
