@@ -13,7 +13,10 @@
 //! it by up to 0.17 (0.17 to 0.36 for the defaults), as much as most variants differ. So each
 //! row's amplitude and period are the means of [`KICK_RUNS`] runs whose particles start
 //! jittered by a quarter radius (as the dam-break front's ensemble), seeds 1 to 16: their
-//! standard error is about 0.02.
+//! standard error is about 0.02 for PIC/FLIP. With APIC and midpoint moves the runs scatter far
+//! more (0.48 to 1.57 kept over 64 runs, a standard deviation of 0.24), so sixteen runs of that
+//! line read 70% or 84% from one build of the separation to the next while 64 read 79% and 83%;
+//! the test of the midpoint rule runs 64.
 
 use super::accuracy::{history, slosh_kick_ensemble};
 use super::charts::Chart;
@@ -136,18 +139,19 @@ pub fn variants() -> Vec<(&'static str, FluidSettings)> {
     ]
 }
 
-/// Measures `variants` at `resolution`, with `volume_seconds` of the scene's own sloshing for
-/// the volume.
+/// Measures `variants` at `resolution`, the slosh as the mean of `runs` jittered runs (seeds
+/// `1..=runs`), with `volume_seconds` of the scene's own sloshing for the volume.
 pub fn measure(
     variants: &[(&'static str, FluidSettings)],
     resolution: u32,
+    runs: u64,
     volume_seconds: f64,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<AblationRow>, String> {
     let mut rows = Vec::new();
     for (label, settings) in variants {
         progress(&format!("ablation: {label}"));
-        let kick = slosh_kick_ensemble(resolution, settings, KICK_RUNS)?;
+        let kick = slosh_kick_ensemble(resolution, settings, runs)?;
         let sloshing = SloshSettings {
             enabled: true,
             ..SloshSettings::default()
@@ -263,13 +267,15 @@ impl Chart for AblationChart<'_> {
 mod tests {
     use super::*;
 
-    /// The named variants measured at res 50, with 20 s of sloshing for the volume.
-    fn measured(names: &[&str]) -> Vec<AblationRow> {
+    /// The named variants measured at res 50 over `runs` jittered runs each, with 20 s of
+    /// sloshing for the volume.
+    fn measured(names: &[&str], runs: u64) -> Vec<AblationRow> {
         let all = variants();
         let pick = |name: &&str| all.iter().find(|(l, _)| l == name).cloned().unwrap();
         measure(
             &names.iter().map(pick).collect::<Vec<_>>(),
             50,
+            runs,
             20.0,
             |_| {},
         )
@@ -278,7 +284,7 @@ mod tests {
 
     #[test]
     fn separation_is_what_damps_the_slosh_and_the_water_keeps_its_volume_either_way() {
-        let rows = measured(&["defaults", "separation off"]);
+        let rows = measured(&["defaults", "separation off"], KICK_RUNS);
         let (defaults, off) = (&rows[0], &rows[1]);
         // Without separation the wave keeps clearly more of its amplitude (33% against 48%,
         // sixteen runs each, when measured)...
@@ -301,10 +307,11 @@ mod tests {
 
     #[test]
     fn midpoint_moves_keep_more_of_the_slosh_than_euler_moves_with_apic() {
-        // Euler's steps along the particles' orbits take the wave's energy: with APIC, 63%
-        // kept after five periods with Euler against 83% with the midpoint rule (sixteen runs
-        // each at res 50, 2026-12-24), at the same period and volume.
-        let rows = measured(&["APIC", "APIC, midpoint moves"]);
+        // Euler's steps along the particles' orbits take the wave's energy: with APIC, 62%
+        // kept after five periods with Euler against 83% with the midpoint rule (64 runs each
+        // at res 50, 2026-12-24; the difference's standard error 0.034), at the same period
+        // and volume. Sixteen runs are too few for this line (see the module doc).
+        let rows = measured(&["APIC", "APIC, midpoint moves"], 64);
         let (euler, midpoint) = (&rows[0], &rows[1]);
         assert!(
             midpoint.kept > euler.kept + 0.1,

@@ -269,9 +269,13 @@ pub fn execute(args: &BenchArgs) -> Result<String, String> {
         &variants[..]
     };
     let volume_seconds = if args.quick { 10.0 } else { 60.0 };
-    let rows = super::ablation::measure(variants, 50, volume_seconds, |m| {
-        bar.set_message(m.to_string())
-    })?;
+    let rows = super::ablation::measure(
+        variants,
+        50,
+        super::ablation::KICK_RUNS,
+        volume_seconds,
+        |m| bar.set_message(m.to_string()),
+    )?;
     std::fs::write(args.out.join("ablation.csv"), super::ablation::csv(&rows))
         .map_err(|e| e.to_string())?;
     both(

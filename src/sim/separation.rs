@@ -201,9 +201,10 @@ pub fn separate_particles(
         }
         return;
     }
-    // Bands of at least two hash rows; their number depends on the grid, not on the threads.
-    let band = (hash.ny / 16).max(2);
-    let bands = hash.ny.div_ceil(band);
+    // Bands of at least two hash rows, cut where the particles are; they depend on the
+    // particles, not on the threads.
+    let cuts = band_cuts(hash, BANDS);
+    let bands = cuts.len() - 1;
     let hash = &*hash;
     for _ in 0..iterations {
         for parity in 0..2 {
@@ -211,7 +212,7 @@ pub fn separate_particles(
             let mut consumed = 0;
             let mut jobs: Vec<Job> = Vec::new();
             for b in (parity..bands).step_by(2) {
-                let (r0, r1) = (b * band, ((b + 1) * band).min(hash.ny));
+                let (r0, r1) = (cuts[b], cuts[b + 1]);
                 // The band's own particles, and one row either side that it may push.
                 let lo = hash.row_start(r0.saturating_sub(1));
                 let hi = hash.row_start((r1 + 1).min(hash.ny));
@@ -227,6 +228,37 @@ pub fn separate_particles(
             exec.run(jobs);
         }
     }
+}
+
+/// Bands that [`separate_particles`] cuts the hash rows into, at most: eight a phase.
+const BANDS: usize = 16;
+
+/// The first hash row of each of at most `bands` bands and, last, `hash.ny`: bands of at least
+/// two rows that hold about equal shares of the particles.
+///
+/// Cut at equal heights, the bands above the water held no particles, so in the tank about
+/// half of each phase's jobs were empty and separation ran on half the threads. A band ends at
+/// the first row where the particles so far reach its share of the total, once it is two rows
+/// high (the phases need that: a band's job also pushes the rows either side of it); a last
+/// band lower than two rows joins the one before. The cut depends only on the particles'
+/// places in the hash, so every executor sees the same bands and gives the same bits.
+fn band_cuts(hash: &ParticleHash, bands: usize) -> Vec<usize> {
+    let (ny, n) = (hash.ny, hash.row_start(hash.ny));
+    let mut cuts = vec![0];
+    let mut band = 1;
+    for row in 1..ny {
+        let start = cuts[cuts.len() - 1];
+        // Particles in rows `0..row`, against the share the bands so far should hold.
+        if band < bands && row - start >= 2 && hash.row_start(row) * bands >= band * n {
+            cuts.push(row);
+            band += 1;
+        }
+    }
+    if ny - cuts[cuts.len() - 1] < 2 && cuts.len() > 1 {
+        cuts.pop();
+    }
+    cuts.push(ny);
+    cuts
 }
 
 #[cfg(test)]
@@ -306,6 +338,55 @@ mod tests {
         let start = scatter();
         let (before, after) = (overlap(&start), overlap(&serial));
         assert!(after < 0.2 * before, "overlap {before} → {after}");
+    }
+
+    #[test]
+    fn bands_hold_equal_shares_of_the_water_not_of_the_rows() {
+        // Water in the bottom 40% of a 1 m tank (50 of 125 hash rows), a few drops near the top.
+        let mut p: Vec<Vec2> = (0..6000)
+            .map(|k| {
+                Vec2::new(
+                    0.01 + 0.98 * (k % 100) as f32 / 100.0,
+                    0.4 * (k / 100) as f32 / 60.0,
+                )
+            })
+            .collect();
+        p.extend([Vec2::new(0.5, 0.9), Vec2::new(0.2, 0.95)]);
+        let mut v = vec![Vec2::ZERO; p.len()];
+        let mut a = vec![Mat2::ZERO; p.len()];
+        let mut hash = ParticleHash::new(Vec2::splat(1.0), 0.008);
+        sort_particles(&mut hash, &mut p, &mut v, &mut a, &mut [], &Serial);
+        let cuts = band_cuts(&hash, BANDS);
+        assert_eq!((cuts[0], *cuts.last().unwrap()), (0, hash.ny));
+        let bands = cuts.len() - 1;
+        assert!((BANDS - 1..=BANDS).contains(&bands), "{cuts:?}");
+        assert!(cuts.windows(2).all(|w| w[1] - w[0] >= 2), "{cuts:?}");
+        // Every band but the last (which holds the air above) has its share of the particles,
+        // give or take the rows a band must span; equal heights would put the water in seven of them.
+        let (n, share) = (p.len(), p.len() / BANDS);
+        let held = |w: &[usize]| hash.row_start(w[1]) - hash.row_start(w[0]);
+        let row = 200; // more particles than one hash row holds here (120)
+        for w in cuts.windows(2).take(cuts.len() - 2) {
+            assert!(held(w).abs_diff(share) <= row, "{w:?}: {} of {n}", held(w));
+        }
+        let top = cuts[cuts.len() - 2];
+        assert!(
+            (44..50).contains(&top),
+            "the last band holds the water's top and the air: {cuts:?}"
+        );
+        // Tiny hashes: one band of every row, or bands of two.
+        for ny_rows in [1.0f32, 2.0, 3.0, 5.0] {
+            let mut hash = ParticleHash::new(Vec2::new(1.0, 0.022 * ny_rows - 0.001), 0.022);
+            let mut q = vec![Vec2::new(0.5, 0.01); 8];
+            let (mut v, mut a) = (vec![Vec2::ZERO; 8], vec![Mat2::ZERO; 8]);
+            sort_particles(&mut hash, &mut q, &mut v, &mut a, &mut [], &Serial);
+            let cuts = band_cuts(&hash, BANDS);
+            assert_eq!((cuts[0], *cuts.last().unwrap()), (0, hash.ny));
+            assert!(
+                hash.ny < 2 || cuts.windows(2).all(|w| w[1] - w[0] >= 2),
+                "{cuts:?}"
+            );
+        }
     }
 
     #[test]
