@@ -50,6 +50,7 @@ pub mod diagnostics;
 pub mod emitter;
 pub mod front;
 pub mod grid;
+pub mod lanes;
 pub mod parallel;
 pub mod params;
 pub mod particle_hash;

@@ -12,17 +12,19 @@
 //! All vectors are full-grid arrays kept at zero outside the fluid, so the stencils need no
 //! branches; only fluid cells are visited.
 //!
-//! The vector loops run in [`CHUNKS`] runs of fluid cells (`CellChunks`). The cells are in
-//! index order, so each run writes one contiguous stretch of each vector, and dot products are
+//! The vector loops run in [`CHUNKS`] runs of fluid cells ([`chunks`]). The cells are in index
+//! order, so each run writes a few contiguous pieces of each vector, and dot products are
 //! summed per run and then in run order: the same result on any number of threads.
+
+mod chunks;
 
 use super::PressureSystem;
 use super::multigrid::Multigrid;
 use crate::sim::cpu::avx2_twins;
-use crate::sim::parallel::{
-    CHUNKS, Executor, Job, Serial, chunk_bounds, split_at_bounds, split_from,
-};
+use crate::sim::lanes::{larger, max_in_lanes};
+use crate::sim::parallel::{CHUNKS, Executor, Job, split_at_bounds, split_from};
 use crate::sim::{CellType, Preconditioner};
+use chunks::CellChunks;
 
 /// Fluid cells below which the vector loops stay on the calling thread (handing eight short
 /// loops to the pool would cost more than they take).
@@ -32,141 +34,9 @@ const PARALLEL_FLUID: usize = 131_072;
 /// ([`Executor::fine_grained`]): a vector update over this many cells takes about 5 µs.
 const FINE_GRAINED_FLUID: usize = 8_192;
 
-/// The fluid cells cut into [`CHUNKS`] runs, each swept densely over the stretch of grid indices
-/// from its first fluid cell to just past its last.
-///
-/// Every vector is zero outside the fluid (and the system's diagonal is zero there), so a dense
-/// loop over a stretch computes what a loop over the fluid cells would, with contiguous loads
-/// instead of an index list: about three times faster at res 200, where a third of a stretch
-/// is air or solid.
-#[derive(Clone, Copy, Debug)]
-struct CellChunks {
-    /// Run `k` owns the grid indices `grid[k]..grid[k + 1]` of every vector it writes...
-    grid: [usize; CHUNKS + 1],
-    /// ...and sweeps `dense[k].0..dense[k].1` within them.
-    dense: [(usize, usize); CHUNKS],
-    /// Whether the runs go to the executor.
-    parallel: bool,
-}
-
-impl CellChunks {
-    fn new(fluid_cells: &[u32], n: usize, exec: &impl Executor) -> Self {
-        let cells = chunk_bounds(fluid_cells.len());
-        let mut grid = [n; CHUNKS + 1];
-        grid[0] = 0;
-        for k in 1..CHUNKS {
-            grid[k] = fluid_cells.get(cells[k]).map_or(n, |&c| c as usize);
-        }
-        let mut dense = [(0, 0); CHUNKS];
-        for (k, d) in dense.iter_mut().enumerate() {
-            let run = &fluid_cells[cells[k]..cells[k + 1]];
-            if let (Some(&first), Some(&last)) = (run.first(), run.last()) {
-                *d = (first as usize, last as usize + 1);
-            } else {
-                *d = (grid[k], grid[k]);
-            }
-        }
-        Self {
-            grid,
-            dense,
-            parallel: fluid_cells.len() >= split_from(exec, PARALLEL_FLUID, FINE_GRAINED_FLUID),
-        }
-    }
-
-    fn run(&self, exec: &impl Executor, jobs: Vec<Job>) {
-        if self.parallel {
-            exec.run(jobs);
-        } else {
-            Serial.run(jobs);
-        }
-    }
-
-    /// Runs `f(stretch, lo)` for each run, where `stretch` is `out` at grid indices
-    /// `dense[k].0..dense[k].1` and `lo` is its first grid index, and returns each run's result
-    /// in run order (so that merging them does not depend on the thread count).
-    fn map_stretches<R: Send + Default + Copy>(
-        &self,
-        exec: &impl Executor,
-        out: &mut [f32],
-        f: impl Fn(&mut [f32], usize) -> R + Sync,
-    ) -> [R; CHUNKS] {
-        self.map_runs(exec, out, false, f)
-    }
-
-    /// [`Self::map_stretches`] that also zeroes the rest of each run's range of `out`, where
-    /// no stretch reaches: for a vector that must be zero outside the stretches and was not
-    /// cleared whole first (one pass over the grid on the calling thread).
-    fn map_stretches_zeroing<R: Send + Default + Copy>(
-        &self,
-        exec: &impl Executor,
-        out: &mut [f32],
-        f: impl Fn(&mut [f32], usize) -> R + Sync,
-    ) -> [R; CHUNKS] {
-        self.map_runs(exec, out, true, f)
-    }
-
-    /// The body of both: each run's job splits its range of `out` around its stretch, zeroes
-    /// the two sides if `zero_rest`, and runs `f` on the stretch.
-    fn map_runs<R: Send + Default + Copy>(
-        &self,
-        exec: &impl Executor,
-        out: &mut [f32],
-        zero_rest: bool,
-        f: impl Fn(&mut [f32], usize) -> R + Sync,
-    ) -> [R; CHUNKS] {
-        let mut results = [R::default(); CHUNKS];
-        let f = &f;
-        let jobs: Vec<Job> = split_at_bounds(out, &self.grid)
-            .into_iter()
-            .zip(results.iter_mut())
-            .zip(self.grid.iter().zip(self.dense))
-            .map(|((out, result), (&at, (lo, hi)))| {
-                Box::new(move || {
-                    let (head, rest) = out.split_at_mut(lo - at);
-                    let (stretch, tail) = rest.split_at_mut(hi - lo);
-                    if zero_rest {
-                        head.fill(0.0);
-                        tail.fill(0.0);
-                    }
-                    *result = f(stretch, lo);
-                }) as Job
-            })
-            .collect();
-        self.run(exec, jobs);
-        results
-    }
-
-    /// `out ← x` over the whole grid, each run copying its range.
-    fn copy(&self, exec: &impl Executor, out: &mut [f32], x: &[f32]) {
-        let jobs: Vec<Job> = split_at_bounds(out, &self.grid)
-            .into_iter()
-            .zip(&self.grid)
-            .map(|(out, &at)| {
-                let x = &x[at..at + out.len()];
-                Box::new(move || out.copy_from_slice(x)) as Job
-            })
-            .collect();
-        self.run(exec, jobs);
-    }
-
-    /// `x · y` over the stretches, summed per run (in four interleaved partial sums, so the loop
-    /// can vectorise) and then in run order: the same result on any number of threads.
-    fn dot(&self, exec: &impl Executor, x: &[f32], y: &[f32]) -> f64 {
-        let mut parts = [0.0f64; CHUNKS];
-        let jobs: Vec<Job> = parts
-            .iter_mut()
-            .zip(self.dense)
-            .map(|(part, (lo, hi))| Box::new(move || *part = dot(&x[lo..hi], &y[lo..hi])) as Job)
-            .collect();
-        self.run(exec, jobs);
-        parts.iter().sum()
-    }
-}
-
-/// `x · y` in f64, in four interleaved partial sums.
+/// Adds `x · y` in f64 into four interleaved partial sums, element `k` into `lanes[k % 4]`.
 #[inline(always)]
-fn dot_body(x: &[f32], y: &[f32]) -> f64 {
-    let mut lanes = [0.0f64; 4];
+fn dot_lanes_body(x: &[f32], y: &[f32], lanes: &mut [f64; 4]) {
     let (xs, ys) = (x.chunks_exact(4), y.chunks_exact(4));
     let (xr, yr) = (xs.remainder(), ys.remainder());
     for (a, b) in xs.zip(ys) {
@@ -177,21 +47,43 @@ fn dot_body(x: &[f32], y: &[f32]) -> f64 {
     for (l, (a, b)) in xr.iter().zip(yr).enumerate() {
         lanes[l] += *a as f64 * *b as f64;
     }
+}
+
+/// The four partial sums of [`dot_lanes`], added.
+fn sum_lanes(lanes: [f64; 4]) -> f64 {
     (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
 }
 
-/// `p += α·s` and `r −= α·z`, returning the new `max|r|`.
+/// `max|x|` over `x` (0 if empty), in eight lanes ([`crate::sim::lanes`]).
+#[inline(always)]
+fn max_abs_body(x: &[f32]) -> f32 {
+    max_in_lanes(x, |a| a.abs())
+}
+
+/// `p += α·s` and `r −= α·z`, returning the new `max|r|` (taken in eight lanes, as
+/// [`max_in_lanes`] does, in the same loop).
 #[inline(always)]
 fn step_solution_body(p: &mut [f32], r: &mut [f32], s: &[f32], z: &[f32], alpha: f32) -> f32 {
     for (p, s) in p.iter_mut().zip(s) {
         *p += alpha * s;
     }
-    let mut m = 0.0f32;
-    for (r, z) in r.iter_mut().zip(z) {
-        *r -= alpha * z;
-        m = m.max(r.abs());
+    let n = r.len().min(z.len());
+    let (r, z) = (&mut r[..n], &z[..n]);
+    let mut lanes = [0.0f32; 8];
+    let mut rs = r.chunks_exact_mut(8);
+    let zs = z.chunks_exact(8);
+    let z_rest = zs.remainder();
+    for (r, z) in (&mut rs).zip(zs) {
+        for l in 0..8 {
+            r[l] -= alpha * z[l];
+            lanes[l] = larger(lanes[l], r[l].abs());
+        }
     }
-    m
+    for (l, (r, z)) in rs.into_remainder().iter_mut().zip(z_rest).enumerate() {
+        *r -= alpha * z;
+        lanes[l] = larger(lanes[l], r.abs());
+    }
+    lanes.into_iter().fold(0.0, larger)
 }
 
 /// `s ← z + β·s`.
@@ -207,10 +99,17 @@ avx2_twins! {
     fn residual_dense / residual_dense_avx2 =
         residual_dense_body(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: usize) -> f32;
     /// [`apply_dense_body`], eight wide where the CPU can.
-    fn apply_dense / apply_dense_avx2 =
-        apply_dense_body(system: &PressureSystem, s: &[f32], z: &mut [f32], lo: usize) -> f64;
-    /// [`dot_body`], eight wide where the CPU can.
-    fn dot / dot_avx2 = dot_body(x: &[f32], y: &[f32]) -> f64;
+    fn apply_dense / apply_dense_avx2 = apply_dense_body(
+        system: &PressureSystem,
+        s: &[f32],
+        z: &mut [f32],
+        lo: usize,
+        lanes: &mut [f64; 4]
+    );
+    /// [`dot_lanes_body`], eight wide where the CPU can.
+    fn dot_lanes / dot_lanes_avx2 = dot_lanes_body(x: &[f32], y: &[f32], lanes: &mut [f64; 4]);
+    /// [`max_abs_body`], eight wide where the CPU can.
+    fn max_abs / max_abs_avx2 = max_abs_body(x: &[f32]) -> f32;
     /// [`step_solution_body`], eight wide where the CPU can.
     fn step_solution / step_solution_avx2 =
         step_solution_body(p: &mut [f32], r: &mut [f32], s: &[f32], z: &[f32], alpha: f32) -> f32;
@@ -293,16 +192,13 @@ pub fn solve_pcg(
             v.resize(n, 0.0);
         }
     }
-    let chunks = CellChunks::new(fluid_cells, n, exec);
+    let parallel = fluid_cells.len() >= split_from(exec, PARALLEL_FLUID, FINE_GRAINED_FLUID);
+    let chunks = CellChunks::new(fluid_cells, n, parallel);
     let b_max = chunks
-        .dense
+        .all_pieces()
         .iter()
-        .map(|&(lo, hi)| {
-            system.rhs[lo..hi]
-                .iter()
-                .fold(0.0f32, |m, b| m.max(b.abs()))
-        })
-        .fold(0.0, f32::max);
+        .map(|&(lo, hi)| max_abs(&system.rhs[lo..hi]))
+        .fold(0.0, larger);
     if b_max < 1e-12 {
         for &c in fluid_cells {
             pressure[c as usize] = 0.0;
@@ -323,8 +219,10 @@ pub fn solve_pcg(
 
     // r ← b − A·p, fused with max|r|.
     let p = &*pressure;
-    let maxima = chunks.map_stretches_zeroing(exec, r, |r, lo| residual_dense(system, p, r, lo));
-    let mut r_max = maxima.iter().copied().fold(0.0, f32::max);
+    let maxima = chunks.map_pieces(exec, r, true, 0.0f32, |r, lo, max| {
+        *max = larger(*max, residual_dense(system, p, r, lo));
+    });
+    let mut r_max = maxima.iter().copied().fold(0.0, larger);
     if r_max <= goal {
         return PcgOutcome {
             iterations: 0,
@@ -356,8 +254,10 @@ pub fn solve_pcg(
         iterations += 1;
         // z ← A·s, fused with s·z.
         let search = &*s;
-        let parts = chunks.map_stretches(exec, z, |z, lo| apply_dense(system, search, z, lo));
-        let sz: f64 = parts.iter().sum();
+        let parts = chunks.map_pieces(exec, z, false, [0.0f64; 4], |z, lo, lanes| {
+            apply_dense(system, search, z, lo, lanes)
+        });
+        let sz: f64 = parts.into_iter().map(sum_lanes).sum();
         if sz <= 0.0 {
             break;
         }
@@ -366,28 +266,35 @@ pub fn solve_pcg(
         let mut maxima = [0.0f32; CHUNKS];
         {
             let (s, z) = (&*s, &*z);
+            let chunks = &chunks;
             let jobs: Vec<Job> = split_at_bounds(pressure, &chunks.grid)
                 .into_iter()
                 .zip(split_at_bounds(r, &chunks.grid))
                 .zip(maxima.iter_mut())
-                .zip(chunks.grid.iter().zip(chunks.dense))
-                .map(|(((p, r), max), (&at, (lo, hi)))| {
+                .enumerate()
+                .map(|(k, ((p, r), max))| {
                     Box::new(move || {
-                        let (p, r) = (&mut p[lo - at..hi - at], &mut r[lo - at..hi - at]);
-                        *max = step_solution(p, r, &s[lo..hi], &z[lo..hi], alpha);
+                        let at = chunks.grid[k];
+                        for &(lo, hi) in chunks.pieces_of(k) {
+                            let (p, r) = (&mut p[lo - at..hi - at], &mut r[lo - at..hi - at]);
+                            let m = step_solution(p, r, &s[lo..hi], &z[lo..hi], alpha);
+                            *max = larger(*max, m);
+                        }
                     }) as Job
                 })
                 .collect();
             chunks.run(exec, jobs);
         }
-        r_max = maxima.iter().copied().fold(0.0, f32::max);
+        r_max = maxima.iter().copied().fold(0.0, larger);
         if r_max <= goal {
             break;
         }
         let sigma_new = precondition(r, z, multigrid);
         let beta = (sigma_new / sigma) as f32;
         let z = z_of(preconditioner, z, multigrid);
-        chunks.map_stretches(exec, s, |s, lo| step_search(s, &z[lo..], beta));
+        chunks.map_pieces(exec, s, false, (), |s, lo, _| {
+            step_search(s, &z[lo..], beta)
+        });
         sigma = sigma_new;
     }
     PcgOutcome {
@@ -416,23 +323,27 @@ fn residual_dense_body(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: us
     let (diag, b, centre) = (&system.diag[lo..hi], &system.rhs[lo..hi], &p[lo..hi]);
     let (left, right) = (&p[lo - 1..hi - 1], &p[lo + 1..hi + 1]);
     let (down, up) = (&p[lo - nx..hi - nx], &p[lo + nx..hi + nx]);
-    let mut max = 0.0f32;
     for k in 0..n {
         let q = b[k] - (diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]));
         r[k] = if diag[k] != 0.0 { q } else { 0.0 };
-        max = max.max(r[k].abs());
     }
-    max
+    max_abs_body(r)
 }
 
-/// `z ← A·s` over the stretch starting at grid index `lo` (zero where the diagonal is), returning
-/// `s · z`. Written over shifted slices so that it vectorises; the arithmetic is
-/// [`PressureSystem::apply`]'s, in its order.
+/// `z ← A·s` over the stretch starting at grid index `lo` (zero where the diagonal is), adding
+/// `s · z` into `lanes` ([`dot_lanes_body`]). Written over shifted slices so that it
+/// vectorises; the arithmetic is [`PressureSystem::apply`]'s, in its order.
 #[inline(always)]
-fn apply_dense_body(system: &PressureSystem, s: &[f32], z: &mut [f32], lo: usize) -> f64 {
+fn apply_dense_body(
+    system: &PressureSystem,
+    s: &[f32],
+    z: &mut [f32],
+    lo: usize,
+    lanes: &mut [f64; 4],
+) {
     let (n, nx) = (z.len(), system.nx);
     if n == 0 {
-        return 0.0;
+        return;
     }
     let hi = lo + n;
     let (diag, centre) = (&system.diag[lo..hi], &s[lo..hi]);
@@ -442,7 +353,7 @@ fn apply_dense_body(system: &PressureSystem, s: &[f32], z: &mut [f32], lo: usize
         let q = diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]);
         z[k] = if diag[k] != 0.0 { q } else { 0.0 };
     }
-    dot_body(centre, z)
+    dot_lanes_body(centre, z, lanes)
 }
 
 /// MIC(0) factor: `precon[c] = 1/√e_c`, zero outside the fluid.

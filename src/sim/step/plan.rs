@@ -5,6 +5,7 @@
 //! CFL number of about 5), and the plan is made again at the start of every sub-step from the
 //! velocities then ([`SubstepClock`]).
 
+use super::super::lanes::max_in_lanes;
 use super::super::parallel::{Executor, chunk_bounds, map_ranges};
 use super::super::{FluidParams, Obstacle, cfl};
 use super::FluidState;
@@ -26,10 +27,7 @@ pub fn plan_substeps(
     // Both passes take maxima only, so cutting the particles into parts gives the same bits.
     let n = velocities.len().min(positions.len());
     let fastest = plan_map(exec, n, |r| {
-        velocities[r]
-            .iter()
-            .map(|v| v.length_squared())
-            .fold(0.0f32, f32::max)
+        max_in_lanes(&velocities[r], |v| v.length_squared())
     })
     .into_iter()
     .fold(0.0f32, f32::max)

@@ -1,6 +1,7 @@
 //! Tests of the conjugate-gradient solve and its preconditioners.
 
 use super::*;
+use crate::sim::parallel::Serial;
 
 /// The 1D Poisson problem `−p'' = 1` on 5 unknowns with p = 0 beyond both ends, embedded in a
 /// 7×3 grid: its exact solution is `p_k = k(6 − k)/2`.
