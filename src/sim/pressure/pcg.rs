@@ -175,8 +175,8 @@ pub fn solve_pcg(
         preconditioner,
     } = settings;
     let n = pressure.len();
-    // The residual is zero outside the dense stretches: its first write zeroes the rest of
-    // each run's range beside the stretch, in the same jobs. With the multigrid
+    // The residual is zero outside the runs' pieces: its first write zeroes the rest of each
+    // run's range around its pieces, in the same jobs. With the multigrid
     // preconditioner, `z` is written whole by the first V-cycle and `s` copied whole from it
     // before either is read, and MIC(0)'s factor is not used: clearing those three (a megabyte
     // a projection at res 200, mostly out of cache) would be wasted.
