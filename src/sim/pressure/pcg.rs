@@ -12,9 +12,9 @@
 //! All vectors are full-grid arrays kept at zero outside the fluid, so the stencils need no
 //! branches; only fluid cells are visited.
 //!
-//! The vector loops run in [`CHUNKS`] runs of fluid cells ([`chunks`]). The cells are in index
-//! order, so each run writes a few contiguous pieces of each vector, and dot products are
-//! summed per run and then in run order: the same result on any number of threads.
+//! The vector loops run in [`CHUNKS`] runs of fluid cells (`pcg/chunks.rs`). The cells are in
+//! index order, so each run writes a few contiguous pieces of each vector, and dot products
+//! are summed per run and then in run order: the same result on any number of threads.
 
 mod chunks;
 
