@@ -198,3 +198,42 @@ fn buffers_left_by_other_water_give_the_same_solve_and_keep_the_residual_zero_ou
         .count();
     assert_eq!(stray, 0, "residual left outside the fluid");
 }
+
+#[test]
+fn the_solution_step_updates_like_the_plain_loops_and_finds_the_largest_residual() {
+    // Lengths around the eight lanes, the largest |r| at every place, a NaN skipped as
+    // `f32::max` skips it.
+    for n in [0usize, 1, 7, 8, 9, 16, 23, 64, 101] {
+        for at in 0..n.max(1) {
+            for nan in [false, true] {
+                let s: Vec<f32> = (0..n).map(|k| (k as f32 * 0.7).sin()).collect();
+                let z: Vec<f32> = (0..n).map(|k| (k as f32 * 1.3).cos() * 0.5).collect();
+                let mut r: Vec<f32> = (0..n).map(|k| (k as f32 * 0.3).sin() * 0.1).collect();
+                if n > 0 {
+                    r[at] = -3.0;
+                    if nan {
+                        r[(at + 1) % n] = f32::NAN;
+                    }
+                }
+                let mut p: Vec<f32> = (0..n).map(|k| k as f32).collect();
+                let (mut p_ref, mut r_ref) = (p.clone(), r.clone());
+                let alpha = 0.37;
+                let mut max_ref = 0.0f32;
+                for k in 0..n {
+                    p_ref[k] += alpha * s[k];
+                    r_ref[k] -= alpha * z[k];
+                    max_ref = max_ref.max(r_ref[k].abs());
+                }
+                let max = step_solution(&mut p, &mut r, &s, &z, alpha);
+                assert_eq!(
+                    max.to_bits(),
+                    max_ref.to_bits(),
+                    "n {n}, at {at}, nan {nan}"
+                );
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&p), bits(&p_ref));
+                assert_eq!(bits(&r), bits(&r_ref));
+            }
+        }
+    }
+}
