@@ -362,7 +362,8 @@ mod tests {
         assert!((BANDS - 1..=BANDS).contains(&bands), "{cuts:?}");
         assert!(cuts.windows(2).all(|w| w[1] - w[0] >= 2), "{cuts:?}");
         // Every band but the last (which holds the air above) has its share of the particles,
-        // give or take the rows a band must span; equal heights would put the water in seven of them.
+        // give or take the rows a band must span; equal heights would put the water in seven
+        // of them.
         let (n, share) = (p.len(), p.len() / BANDS);
         let held = |w: &[usize]| hash.row_start(w[1]) - hash.row_start(w[0]);
         let row = 200; // more particles than one hash row holds here (120)

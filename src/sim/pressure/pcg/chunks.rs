@@ -22,7 +22,7 @@ use crate::sim::parallel::{CHUNKS, Executor, Job, Serial, chunk_bounds, split_at
 
 /// Cells without fluid between two fluid cells of a run beyond which its sweep skips them
 /// (starting a new piece): a piece's loop costs about as much to start as a few dozen cells.
-pub(super) const GAP: usize = 64;
+const GAP: usize = 64;
 
 /// The fluid cells cut into [`CHUNKS`] runs, each swept densely over its pieces.
 #[derive(Clone, Debug)]
