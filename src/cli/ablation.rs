@@ -16,7 +16,7 @@
 //! standard error is about 0.02 for PIC/FLIP. With APIC and midpoint moves the runs scatter far
 //! more (0.48 to 1.57 kept over 64 runs, a standard deviation of 0.24), so sixteen runs of that
 //! line read 70% or 84% from one build of the separation to the next while 64 read 79% and 83%;
-//! the test of the midpoint rule runs 64.
+//! the tests of the midpoint rule and of separation run 64.
 
 use super::accuracy::{history, slosh_kick_ensemble};
 use super::charts::Chart;
@@ -284,12 +284,18 @@ mod tests {
 
     #[test]
     fn separation_is_what_damps_the_slosh_and_the_water_keeps_its_volume_either_way() {
-        let rows = measured(&["defaults", "separation off"], KICK_RUNS);
+        // Without separation the wave keeps more of its amplitude: 31% against 42% over 64
+        // jittered runs each at res 50 (2026-12-25), where the first sixteen of them read 34%
+        // against 48%. Sixteen runs against a margin of 0.1 was a coin toss on the next change
+        // of bits: a try that cut the grid passes in sixteen chunks instead of eight read a
+        // difference of 0.085 over sixteen runs (0.090 over 64). A sixteen-run mean of these
+        // PIC/FLIP lines has a standard error of about 0.02 (module doc), a 64-run difference
+        // about 0.014, so the test takes 64 runs and asks for 0.05, some four standard errors
+        // below the difference measured...
+        let rows = measured(&["defaults", "separation off"], 64);
         let (defaults, off) = (&rows[0], &rows[1]);
-        // Without separation the wave keeps clearly more of its amplitude (33% against 48%,
-        // sixteen runs each, when measured)...
         assert!(
-            off.kept > defaults.kept + 0.1,
+            off.kept > defaults.kept + 0.05,
             "kept {} with separation, {} without",
             defaults.kept,
             off.kept
