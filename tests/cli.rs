@@ -73,6 +73,7 @@ fn every_bad_run_flag_exits_2_and_names_the_flag() {
         (&["--slosh-tilt", "-1"], "--slosh-tilt"),
         (&["--slosh-tilt", "inf"], "--slosh-tilt"),
         (&["--scene", "ocean"], "--scene"),
+        (&["--solid-faces", "round"], "--solid-faces"),
         (&["--obstacle-path", "circle"], "--obstacle-path"),
         (
             &["--obstacle-path", "sweep", "--obstacle-speed", "0"],
@@ -178,8 +179,15 @@ fn a_step_that_produces_nan_exits_3_and_says_so() {
 
 #[test]
 fn obstacle_swept_at_20_m_per_s_leaks_nothing_and_keeps_the_volume() {
-    // The short version of the 600 s stress run (see the README for the long one).
-    let path = scratch("sweep.csv");
+    // The short version of the 600 s stress run (see the README for the long one), with the
+    // obstacle voxelised and cutting the grid's faces.
+    for faces in ["voxel", "cut"] {
+        swept_at_20_m_per_s(faces);
+    }
+}
+
+fn swept_at_20_m_per_s(faces: &str) {
+    let path = scratch(&format!("sweep_{faces}.csv"));
     let _ = std::fs::remove_file(&path);
     let out = flipbox(&[
         "run",
@@ -193,6 +201,8 @@ fn obstacle_swept_at_20_m_per_s_leaks_nothing_and_keeps_the_volume() {
         "sweep",
         "--obstacle-speed",
         "20",
+        "--solid-faces",
+        faces,
         "--csv",
         path.to_str().unwrap(),
     ]);
@@ -205,7 +215,7 @@ fn obstacle_swept_at_20_m_per_s_leaks_nothing_and_keeps_the_volume() {
     let (lo, hi) = volume
         .iter()
         .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
-    assert!(lo >= 0.97 && hi <= 1.02, "volume {lo:.4}..{hi:.4}");
+    assert!(lo >= 0.97 && hi <= 1.02, "{faces}: volume {lo:.4}..{hi:.4}");
     // It really was fast: the obstacle forced sub-steps.
     assert!(substeps.iter().any(|&s| s >= 3.0));
 }

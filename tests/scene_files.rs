@@ -121,10 +121,14 @@ fn a_saved_scene_loads_back_with_its_walls_and_bodies_and_is_never_overwritten_u
             density: 700.0,
         });
     }
-    // A panel setting the file carries: the separation distance.
-    app.world_mut()
-        .resource_mut::<flipbox::fluid::FluidSettings>()
-        .separation_distance = 0.85;
+    // Panel settings the file carries: the separation distance, and obstacles cutting faces.
+    {
+        let mut settings = app
+            .world_mut()
+            .resource_mut::<flipbox::fluid::FluidSettings>();
+        settings.separation_distance = 0.85;
+        settings.cut_solid_faces = true;
+    }
     run_steps(&mut app, 10, 50);
     let path = scratch("saved.ron");
     let _ = std::fs::remove_file(&path);
@@ -152,9 +156,11 @@ fn a_saved_scene_loads_back_with_its_walls_and_bodies_and_is_never_overwritten_u
     assert!((spec.bodies[0].centre + h).distance(saved_bodies[0].position) < 1e-6);
     assert_eq!(spec.bodies[0].velocity, saved_bodies[0].velocity);
     assert_eq!(spec.separation_distance, 0.85);
+    assert!(spec.cut_solid_faces);
     run_steps(&mut back, 1, 50);
     let loaded = back.world().resource::<flipbox::fluid::FluidSettings>();
     assert_eq!(loaded.separation_distance, 0.85);
+    assert!(loaded.cut_solid_faces);
     assert_eq!(walls(&back), saved_walls);
     assert_eq!(bodies(&mut back).len(), 1);
 

@@ -78,6 +78,7 @@ pub fn current_spec(world: &mut World, snapshot: bool) -> Option<SceneSpec> {
         bodies,
         gravity,
         sub_cell_surface,
+        cut_solid_faces: fluid.cut_solid_faces,
         transfer,
         advection: if fluid.midpoint_advection {
             Advection::Midpoint

@@ -157,6 +157,7 @@ fn receive_scene_file(
     let spec = asset.0.clone();
     fluid.gravity = spec.gravity;
     fluid.sub_cell_surface = spec.sub_cell_surface;
+    fluid.cut_solid_faces = spec.cut_solid_faces;
     fluid.apic = spec.transfer == Transfer::Apic;
     fluid.midpoint_advection = spec.advection == Advection::Midpoint;
     fluid.separation_distance = spec.separation_distance;

@@ -42,6 +42,9 @@ pub struct FluidSettings {
     /// Place the free surface inside its cell (ghost fluid) rather than at the air cell's
     /// centre; a scene file sets it when it loads (`surface`). Default: `false`.
     pub sub_cell_surface: bool,
+    /// Let obstacles cut the grid's faces (fractional face weights, Batty et al. 2007) instead
+    /// of being voxelised; a scene file sets it when it loads (`solid_faces`). Default: `false`.
+    pub cut_solid_faces: bool,
     /// Run transfers and projection; off, particles only fall and collide. Default: `true`.
     pub fluid_solve: bool,
     /// Run separation and obstacle collisions; off, particles are only kept in the tank.
@@ -74,6 +77,7 @@ impl Default for FluidSettings {
             separation_distance: p.separation_distance,
             drift_compensation: p.drift_compensation,
             sub_cell_surface: p.sub_cell_surface,
+            cut_solid_faces: p.cut_solid_faces,
             fluid_solve: true,
             collisions: true,
             gravity: sim::params::STANDARD_GRAVITY,
@@ -189,6 +193,7 @@ impl FluidSettings {
             ),
             drift_compensation: self.drift_compensation,
             sub_cell_surface: self.sub_cell_surface,
+            cut_solid_faces: self.cut_solid_faces,
             drift_stiffness: d.drift_stiffness,
             max_cfl: clamp_f32("max CFL", self.max_cfl, 0.1, 100.0, d.max_cfl, &mut notes),
             max_substeps: clamp_u32("max sub-steps", self.max_substeps, 1, 100, &mut notes),

@@ -131,6 +131,11 @@ pub struct SceneFile {
     /// Where the pressure solve puts the free surface: `Cell` (default) or `SubCell`.
     #[serde(default)]
     pub surface: Surface,
+    /// How obstacles meet the pressure solve: `Voxel` (default: a cell is solid when its
+    /// centre is inside) or `Cut` (each face weighted by its share outside the obstacle; see
+    /// [`FluidParams::cut_solid_faces`](crate::sim::FluidParams::cut_solid_faces)).
+    #[serde(default, skip_serializing_if = "SolidFaces::is_voxel")]
+    pub solid_faces: SolidFaces,
     /// Grid-to-particle transfer: `Flip` (the PIC/FLIP blend, default) or `Apic`.
     #[serde(default)]
     pub transfer: Transfer,
@@ -170,6 +175,23 @@ pub enum Surface {
     Cell,
     /// Inside its cell, where the density falls to half (ghost fluid).
     SubCell,
+}
+
+/// How obstacles meet the pressure solve.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum SolidFaces {
+    /// A cell is solid when its centre is inside an obstacle.
+    #[default]
+    Voxel,
+    /// Obstacles cut the faces they cross (fractional face weights).
+    Cut,
+}
+
+impl SolidFaces {
+    /// Whether this is the default, which a saved file leaves out.
+    fn is_voxel(&self) -> bool {
+        *self == SolidFaces::Voxel
+    }
 }
 
 /// How particles move, see [`SimAdvection`].

@@ -107,6 +107,24 @@ mod tests {
     }
 
     #[test]
+    fn obstacles_that_cut_faces_are_written_and_read_back() {
+        let mut spec = builtin_spec(SceneKind::Tank).unwrap();
+        let text = write(&spec, "voxelised").unwrap();
+        assert!(
+            !text.contains("solid_faces"),
+            "the default is left out: {text}"
+        );
+        spec.cut_solid_faces = true;
+        let text = write(&spec, "cut").unwrap();
+        assert!(text.contains("solid_faces: Cut"), "{text}");
+        assert_eq!(parse(&text).unwrap(), spec);
+        let err = parse(&text.replace("solid_faces: Cut", "solid_faces: Round"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("Round"), "{err}");
+    }
+
+    #[test]
     fn a_scene_written_out_reads_back_the_same() {
         for kind in SceneKind::ALL {
             let spec = builtin_spec(kind).unwrap();

@@ -71,6 +71,58 @@ pub struct MacGrid {
     pub pressure: Vec<f32>,
     /// Indices of this step's fluid cells in row-major order: the projection works only on these.
     pub fluid_cells: Vec<u32>,
+    /// Fractional solid faces ([`super::cut_faces`]): empty while obstacles are voxelised.
+    pub cut: CutFaces,
+}
+
+/// The faces that obstacles cut, for [`FluidParams::cut_solid_faces`](super::FluidParams):
+/// Batty, Bertails & Bridson's fractional face weights ([`super::cut_faces`]).
+///
+/// Every vector is empty while the obstacles are voxelised; when they are cut, each has one
+/// entry per cell, like the grid's. Faces that touch a solid cell keep `open = 1` and the
+/// solid's velocity on the face itself ([`MacGrid::enforce_solid_velocities`]): only a face
+/// between two non-solid cells is ever partly open.
+#[derive(Clone, Debug, Default)]
+pub struct CutFaces {
+    /// Share of each `u` face (its length) outside every obstacle, in `[0, 1]`.
+    pub open_u: Vec<f32>,
+    /// Share of each `v` face outside every obstacle, in `[0, 1]`.
+    pub open_v: Vec<f32>,
+    /// `x` velocity of the obstacle covering the rest of each `u` face (zero where none does).
+    pub solid_u: Vec<f32>,
+    /// `y` velocity of the obstacle covering the rest of each `v` face.
+    pub solid_v: Vec<f32>,
+    /// The obstacles' rim cells, in index order: those not covered whole whose centre lies
+    /// inside an obstacle or within a cell of it. The splat seldom puts a particle centre
+    /// there, so they take the type of the water around them
+    /// ([`super::cut_faces::wet_cut_cells`]).
+    pub cells: Vec<u32>,
+    /// The cells `[i0, j0, i1, j1)` of each obstacle's box: every face that is not whole is the
+    /// left or lower face of a cell in one of them, so passes that treat cut faces visit only
+    /// these.
+    pub boxes: Vec<[usize; 4]>,
+}
+
+impl CutFaces {
+    /// Every cell of the boxes, row by row (a cell in two boxes comes twice).
+    pub fn box_cells(&self, nx: usize) -> impl Iterator<Item = usize> + '_ {
+        cells_in_boxes(&self.boxes, nx)
+    }
+}
+
+/// Every cell of the boxes `[i0, j0, i1, j1)` on a grid `nx` cells across, row by row.
+pub fn cells_in_boxes(boxes: &[[usize; 4]], nx: usize) -> impl Iterator<Item = usize> + '_ {
+    boxes.iter().flat_map(move |&[i0, j0, i1, j1]| {
+        (j0..j1).flat_map(move |j| (i0..i1).map(move |i| i + j * nx))
+    })
+}
+
+impl CutFaces {
+    /// Whether any face is cut this sub-step (the vectors are filled).
+    #[inline]
+    pub fn active(&self) -> bool {
+        !self.open_u.is_empty()
+    }
 }
 
 impl MacGrid {
@@ -102,6 +154,7 @@ impl MacGrid {
             rest_density: 0.0,
             pressure: vec![0.0; n],
             fluid_cells: Vec::with_capacity(n),
+            cut: CutFaces::default(),
         };
         grid.reset_solids();
         grid
@@ -225,9 +278,17 @@ impl MacGrid {
     }
 
     /// Velocity divergence of cell `c` in face-velocity units (m/s): `Σ outflow`. Divide by the
-    /// cell size for 1/s.
+    /// cell size for 1/s. Where obstacles cut faces, each face's flux is its open share at the
+    /// face's velocity plus the rest at the obstacle's ([`CutFaces`]).
     #[inline]
     pub fn divergence(&self, c: usize) -> f32 {
+        if self.cut.active() {
+            let k = &self.cut;
+            let nx = self.nx;
+            let flux_u = |f: usize| k.open_u[f] * self.u[f] + (1.0 - k.open_u[f]) * k.solid_u[f];
+            let flux_v = |f: usize| k.open_v[f] * self.v[f] + (1.0 - k.open_v[f]) * k.solid_v[f];
+            return flux_u(c + 1) - flux_u(c) + flux_v(c + nx) - flux_v(c);
+        }
         self.u[c + 1] - self.u[c] + self.v[c + self.nx] - self.v[c]
     }
 

@@ -31,9 +31,11 @@
 //! - Faces between two air cells are not extrapolated; the grid-to-particle step renormalises
 //!   over faces that touch fluid or solid, as Müller does. Particles at a thin splash see fewer
 //!   faces and fall back on their own velocity.
-//! - Obstacles are voxelised: a cell is solid when its centre is inside the circle, so the
-//!   obstacle's grid shape is stair-stepped at the cell size. Particles collide with the true
-//!   circle.
+//! - Obstacles are voxelised by default: a cell is solid when its centre is inside the circle,
+//!   so the obstacle's grid shape is stair-stepped at the cell size. With
+//!   [`FluidParams::cut_solid_faces`] the pressure solve sees the circle instead, through the
+//!   open share of every face it cuts ([`cut_faces`], Batty et al. 2007). Particles collide with
+//!   the true circle either way.
 //! - SOR at a fixed iteration count leaves divergence that grows with resolution (the error
 //!   shows as volume loss and bouncy water); PCG iterates to its tolerance instead.
 //! - Drift compensation only pushes compressed cells apart; it never pulls sparse ones together.
@@ -45,6 +47,7 @@ pub mod bodies;
 pub mod boundary;
 pub mod cfl;
 pub mod cpu;
+pub mod cut_faces;
 pub mod density;
 pub mod diagnostics;
 pub mod emitter;
@@ -77,7 +80,7 @@ pub(crate) mod test_scenes;
 
 pub use boundary::{BodyKind, Obstacle, Tank};
 pub use diagnostics::{CSV_HEADER, StageTimes, StepDiagnostics};
-pub use grid::{CellType, MacGrid};
+pub use grid::{CellType, CutFaces, MacGrid};
 pub use params::{Advection, FluidParams, ParamError, Preconditioner, PressureSolver, Transfer};
 pub use particle_hash::ParticleHash;
 pub use pressure::{PressureWorkspace, ProjectionStats};

@@ -116,6 +116,11 @@ pub struct FluidParams {
     /// particle density falls to half the rest density, instead of at the air cell's centre.
     /// Scene files choose it (`surface`). Default: `false`.
     pub sub_cell_surface: bool,
+    /// Let obstacles moved by hand or fixed cut the grid's faces (Batty, Bertails & Bridson
+    /// 2007, [`super::cut_faces`]): the pressure solve weights each face by the share of it
+    /// outside the obstacle, so the obstacle is a circle to the grid instead of the staircase
+    /// of cells whose centres it holds. Free bodies stay voxelised. Default: `false`.
+    pub cut_solid_faces: bool,
     /// How much of a cell's excess density drift compensation removes per step; higher corrects
     /// faster but can jitter. Default: `1.0`.
     pub drift_stiffness: f32,
@@ -151,6 +156,7 @@ impl Default for FluidParams {
             separation_distance: 1.0,
             drift_compensation: true,
             sub_cell_surface: false,
+            cut_solid_faces: false,
             drift_stiffness: 1.0,
             max_cfl: 5.0,
             max_substeps: 10,

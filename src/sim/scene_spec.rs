@@ -130,6 +130,9 @@ pub struct SceneSpec {
     pub slosh: Option<Slosh>,
     /// Free surface inside its cell (ghost fluid) rather than at the air cell's centre.
     pub sub_cell_surface: bool,
+    /// Obstacles cut the grid's faces rather than being voxelised
+    /// ([`FluidParams::cut_solid_faces`]).
+    pub cut_solid_faces: bool,
     /// Grid-to-particle transfer the scene is meant to run with.
     pub transfer: Transfer,
     /// How the scene's particles move over a sub-step.
@@ -203,6 +206,7 @@ impl SceneSpec {
             gravity: super::params::STANDARD_GRAVITY,
             slosh: None,
             sub_cell_surface: false,
+            cut_solid_faces: false,
             transfer: Transfer::Flip,
             advection: Advection::Euler,
             separation_distance: 1.0,

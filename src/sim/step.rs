@@ -252,7 +252,12 @@ pub fn collide(
         }
         count
     });
-    boundary::mark_solids(&mut state.grid, obstacles, &state.walls);
+    boundary::mark_solids(
+        &mut state.grid,
+        obstacles,
+        &state.walls,
+        params.cut_solid_faces && params.fluid_solve,
+    );
     let mut total = boundary::LeakCount::default();
     for c in counts {
         total += c;

@@ -235,6 +235,7 @@ fn panel(
             ui.add(egui::Slider::new(&mut settings.separation_distance, crate::sim::params::MIN_SEPARATION_DISTANCE..=crate::sim::params::MAX_SEPARATION_DISTANCE).text("separation distance")).on_hover_text("in particle diameters: pairs closer than this are pushed apart; below 1, water at rest density can settle without constant pushing, which keeps waves alive");
             ui.checkbox(&mut settings.drift_compensation, "drift compensation");
             ui.checkbox(&mut settings.sub_cell_surface, "sub-cell free surface").on_hover_text("ghost fluid: the surface where the density falls to half, not at the air cell's centre");
+            ui.checkbox(&mut settings.cut_solid_faces, "obstacles cut faces").on_hover_text("fractional face weights: the pressure solve sees the obstacle as a circle, not the cells whose centres it holds (free bodies stay voxelised)");
             ui.checkbox(&mut settings.fluid_solve, "fluid solve");
             ui.checkbox(&mut settings.collisions, "collisions");
             ui.add(egui::Slider::new(&mut settings.gravity, 0.0..=30.0).text("gravity m/s²"));

@@ -68,6 +68,10 @@ pub struct RunArgs {
     /// air cell's centre (default: the scene file's `surface`).
     #[arg(long, value_enum)]
     pub surface: Option<SurfaceArg>,
+    /// How obstacles meet the pressure solve: cutting the faces they cross (fractional face
+    /// weights) or voxelised (default: the scene file's `solid_faces`, else voxel).
+    #[arg(long, value_enum)]
+    pub solid_faces: Option<SolidFacesArg>,
     /// Gravity tilt shape (default: the scene file's, else smooth). Any slosh flag turns the
     /// tilt on.
     #[arg(long, value_enum)]
@@ -115,6 +119,15 @@ pub enum SurfaceArg {
     SubCell,
     /// At the centre of the first air cell.
     Cell,
+}
+
+/// `--solid-faces`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolidFacesArg {
+    /// Each face weighted by the share of it outside the obstacle (Batty et al. 2007).
+    Cut,
+    /// A cell is solid when its centre is inside the obstacle.
+    Voxel,
 }
 
 /// How the obstacle moves in a headless run.

@@ -5,7 +5,10 @@ mod args;
 
 use args::partial_path;
 
-pub use args::{AdvectionArg, ObstaclePath, RunArgs, RunError, RunPlan, SloshOverride, SurfaceArg};
+pub use args::{
+    AdvectionArg, ObstaclePath, RunArgs, RunError, RunPlan, SloshOverride, SolidFacesArg,
+    SurfaceArg,
+};
 
 use super::TransferArg;
 use crate::fluid::{
@@ -151,6 +154,11 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
         app.world_mut()
             .resource_mut::<FluidSettings>()
             .sub_cell_surface = surface == SurfaceArg::SubCell;
+    }
+    if let Some(faces) = args.solid_faces {
+        app.world_mut()
+            .resource_mut::<FluidSettings>()
+            .cut_solid_faces = faces == SolidFacesArg::Cut;
     }
     if let Some(transfer) = args.transfer {
         app.world_mut().resource_mut::<FluidSettings>().apic = transfer == TransferArg::Apic;

@@ -87,6 +87,7 @@ impl From<SceneFile> for SceneSpec {
                 tilt_degrees: s.tilt,
             }),
             sub_cell_surface: f.surface == Surface::SubCell,
+            cut_solid_faces: f.solid_faces == SolidFaces::Cut,
             transfer: match f.transfer {
                 Transfer::Flip => SimTransfer::Flip,
                 Transfer::Apic => SimTransfer::Apic,
@@ -175,6 +176,11 @@ impl From<&SceneSpec> for SceneFile {
                 Surface::SubCell
             } else {
                 Surface::Cell
+            },
+            solid_faces: if s.cut_solid_faces {
+                SolidFaces::Cut
+            } else {
+                SolidFaces::Voxel
             },
             transfer: match s.transfer {
                 SimTransfer::Flip => Transfer::Flip,

@@ -14,7 +14,7 @@
 
 mod untouched;
 
-use super::{MacGrid, Walls};
+use super::{MacGrid, Walls, cut_faces};
 use glam::Vec2;
 
 /// How an obstacle moves.
@@ -103,17 +103,29 @@ impl Tank {
 }
 
 /// Marks the tank walls, the user's walls and every obstacle solid on the grid, with the
-/// obstacles' velocities.
-pub fn mark_solids(grid: &mut MacGrid, obstacles: &[Obstacle], walls: &Walls) {
+/// obstacles' velocities. With `cut`, obstacles that are not free bodies cut the faces they
+/// cross instead of being voxelised ([`cut_faces`](super::cut_faces)).
+pub fn mark_solids(grid: &mut MacGrid, obstacles: &[Obstacle], walls: &Walls, cut: bool) {
     grid.reset_solids();
     if walls.any() && walls.cells.len() == grid.solid.len() {
         for (s, &w) in grid.solid.iter_mut().zip(&walls.cells) {
             *s |= w;
         }
     }
-    for o in obstacles {
-        grid.mark_solid_circle(o.position, o.radius, o.velocity);
+    let cuts = |o: &Obstacle| cut && o.density().is_none();
+    if obstacles.iter().any(cuts) {
+        cut_faces::reset(grid);
+    } else {
+        cut_faces::clear(grid);
     }
+    for o in obstacles {
+        if cuts(o) {
+            cut_faces::cut_circle(grid, o.position, o.radius, o.velocity);
+        } else {
+            grid.mark_solid_circle(o.position, o.radius, o.velocity);
+        }
+    }
+    cut_faces::finish(grid);
 }
 
 /// What the collision stage found, counted *before* it corrected anything.

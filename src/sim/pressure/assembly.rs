@@ -20,11 +20,10 @@
 //! the fluid cells and each assembled (and cleared before) on its own thread: the projection
 //! does so on the step's team from 8,192 fluid cells, the same bits as one stretch.
 
-#[cfg(test)]
 use super::PressureSystem;
 use super::{drift_for, surface_fraction_of, surface_reference};
-use crate::sim::CellType;
 use crate::sim::cpu::avx2_twins;
+use crate::sim::{CellType, CutFaces};
 
 /// What the assembly reads for every cell: the grid's fields and the projection's constants.
 #[derive(Clone, Copy, Debug)]
@@ -170,6 +169,83 @@ fn run_body<const SUB_CELL: bool>(
         diag[k] = sum;
         inv_diag[k] = if walled_in { 0.0 } else { 1.0 / sum };
         rhs[k] = if walled_in { 0.0 } else { target - divergence };
+    }
+}
+
+/// Where obstacles cut faces ([`crate::sim::cut_faces`]): the cut operator of a system that
+/// [`assemble_into`] built, and the rows of the cells by the obstacles made again with the open
+/// shares; zeroes `pressure` at a cell that is left without an equation.
+///
+/// Away from the obstacles every face is whole, where the cut row is the voxelised one to the
+/// bit (open shares of 1 and obstacle velocities of 0 change no sum), so the cut diagonal
+/// starts as a copy and only the cells of the obstacles' boxes are made again, one by one.
+/// Each neighbour's weight is as in [`run_body`] (0 through a solid, 1, or the ghost weight to
+/// air); the voxelised diagonal (`system.diag`, the preconditioners') sums the weights, the cut
+/// one (`system.cut.diag`) sums them times each face's open share. The right-hand side is the
+/// drift target minus the cut divergence, whose flux through a face is its open share at the
+/// face's velocity and the rest at the obstacle's. A cell whose every face is closed or solid
+/// has no equation in either.
+pub(super) fn assemble_cut_rows(
+    system: &mut PressureSystem,
+    f: &Fields,
+    cut: &CutFaces,
+    sub_cell: bool,
+    pressure: &mut [f32],
+) {
+    let (nx, rest) = (f.nx, f.rest_density);
+    let sub_cell = sub_cell && rest > 0.0;
+    let op = &mut system.cut;
+    for (to, from) in [
+        (&mut op.diag, &system.diag),
+        (&mut op.inv_diag, &system.inv_diag),
+        (&mut op.open_u, &cut.open_u),
+        (&mut op.open_v, &cut.open_v),
+    ] {
+        to.clear();
+        to.extend_from_slice(from);
+    }
+    let (t, d) = (f.types, f.density);
+    let flux_u = |k: usize| cut.open_u[k] * f.u[k] + (1.0 - cut.open_u[k]) * cut.solid_u[k];
+    let flux_v = |k: usize| cut.open_v[k] * f.v[k] + (1.0 - cut.open_v[k]) * cut.solid_v[k];
+    for c in cut.box_cells(nx) {
+        if t[c] != CellType::Fluid {
+            continue;
+        }
+        // The neighbour's weight, the reference density coming from the cell beyond `c`.
+        let weight = |nb: usize, far: usize| match t[nb] {
+            CellType::Solid => 0.0,
+            CellType::Air if sub_cell => {
+                1.0 / surface_fraction_of(d[c], d[nb], surface_reference(t[far], d[far], rest))
+            }
+            _ => 1.0,
+        };
+        let sides = [
+            (weight(c - 1, c + 1), cut.open_u[c]),
+            (weight(c + 1, c - 1), cut.open_u[c + 1]),
+            (weight(c - nx, c + nx), cut.open_v[c]),
+            (weight(c + nx, c - nx), cut.open_v[c + nx]),
+        ];
+        let voxel = ((sides[0].0 + sides[1].0) + sides[2].0) + sides[3].0;
+        let open = ((sides[0].0 * sides[0].1 + sides[1].0 * sides[1].1) + sides[2].0 * sides[2].1)
+            + sides[3].0 * sides[3].1;
+        if open == 0.0 {
+            for v in [&mut system.diag, &mut system.inv_diag, &mut system.rhs] {
+                v[c] = 0.0;
+            }
+            (op.diag[c], op.inv_diag[c], pressure[c]) = (0.0, 0.0, 0.0);
+            continue;
+        }
+        let target = if f.drift == 0.0 {
+            0.0
+        } else {
+            drift_for(d[c] / rest, f.drift)
+        };
+        let divergence = flux_u(c + 1) - flux_u(c) + flux_v(c + nx) - flux_v(c);
+        system.diag[c] = voxel;
+        system.inv_diag[c] = 1.0 / voxel;
+        op.diag[c] = open;
+        op.inv_diag[c] = 1.0 / open;
+        system.rhs[c] = target - divergence;
     }
 }
 

@@ -15,13 +15,12 @@
 //! Only fluid cells are visited ([`MacGrid::fluid_cells`]): air and solid cells cost nothing.
 
 mod assembly;
+mod gradient;
 pub mod multigrid;
 pub mod pcg;
 pub mod sor;
 
-use super::parallel::{
-    CHUNKS, Executor, Job, SharedMut, chunk_bounds, split_at_bounds, split_from,
-};
+use super::parallel::{CHUNKS, Executor, Job, chunk_bounds, split_at_bounds, split_from};
 use super::{CellType, FluidParams, MacGrid, PressureSolver};
 
 /// The Poisson system of one projection, stored per cell (zero outside the fluid).
@@ -39,6 +38,32 @@ pub struct PressureSystem {
     pub black: Vec<u32>,
     /// Right-hand side `target − div` in face-velocity units.
     pub rhs: Vec<f32>,
+    /// The operator where obstacles cut faces; inactive while none do.
+    pub cut: CutOperator,
+}
+
+/// The Poisson operator of a projection whose obstacles cut faces ([`crate::sim::cut_faces`]):
+/// each face's coefficient is its open share, so row `c` reads
+/// `diag_c·x_c − Σ open_f·x_n`.
+///
+/// CG's products and residuals, and SOR's sweeps, use this operator. The preconditioners
+/// (the multigrid V-cycle and MIC(0)) keep the voxelised one in [`PressureSystem::diag`]: unit
+/// coefficients between the same cells, symmetric positive definite as before. A preconditioner
+/// need only approximate `A⁻¹` and be symmetric positive definite, so CG still converges to the
+/// cut system's solution; the few cells by an obstacle where the two operators differ cost it
+/// iterations, not accuracy.
+#[derive(Clone, Debug, Default)]
+pub struct CutOperator {
+    /// Whether the system has cut faces (the vectors below are filled).
+    pub active: bool,
+    /// Sum of each fluid cell's face coefficients, ghost weights included (zero elsewhere).
+    pub diag: Vec<f32>,
+    /// `1 / diag` (zero where `diag` is zero).
+    pub inv_diag: Vec<f32>,
+    /// Open share of each `u` face ([`crate::sim::CutFaces::open_u`]).
+    pub open_u: Vec<f32>,
+    /// Open share of each `v` face.
+    pub open_v: Vec<f32>,
 }
 
 impl PressureSystem {
@@ -52,7 +77,20 @@ impl PressureSystem {
     /// `(A·x)_c`.
     #[inline]
     pub fn apply(&self, x: &[f32], c: usize) -> f32 {
+        if self.cut.active {
+            return self.cut.diag[c] * x[c] - self.cut_neighbour_sum(x, c);
+        }
         self.diag[c] * x[c] - self.neighbour_sum(x, c)
+    }
+
+    /// [`Self::neighbour_sum`] with each neighbour weighted by the open share of the face to it.
+    #[inline]
+    pub fn cut_neighbour_sum(&self, x: &[f32], c: usize) -> f32 {
+        let (k, nx) = (&self.cut, self.nx);
+        k.open_u[c] * x[c - 1]
+            + k.open_u[c + 1] * x[c + 1]
+            + k.open_v[c] * x[c - nx]
+            + k.open_v[c + nx] * x[c + nx]
     }
 
     /// Largest `|b − A·x|` over the fluid cells.
@@ -153,61 +191,14 @@ pub fn project(
         rest_density: grid.rest_density,
         drift,
     };
-    // The grid in pieces that each hold a share of the fluid cells: piece `k` runs from its
-    // first fluid cell to the next piece's (the first from cell 0, the last to the end).
     let cells = &grid.fluid_cells[..];
-    let m = cells.len();
-    let pieces = if m < split_from(exec, usize::MAX, ASSEMBLY_PARALLEL_FLUID) {
-        1
-    } else {
-        CHUNKS
-    };
-    // Piece `k`'s fluid cells are `cells[share(k)..share(k + 1)]`.
-    let share = |k: usize| k * m / pieces;
-    let mut bounds = [n; CHUNKS + 1];
-    bounds[0] = 0;
-    for (k, b) in bounds.iter_mut().enumerate().take(pieces).skip(1) {
-        *b = cells[share(k)] as usize;
-    }
-    let bounds = &bounds[..=pieces];
     let fields = &fields;
-    let jobs: Vec<Job> = split_at_bounds(&mut system.diag, bounds)
-        .into_iter()
-        .zip(split_at_bounds(&mut system.inv_diag, bounds))
-        .zip(split_at_bounds(&mut system.rhs, bounds))
-        .zip(split_at_bounds(&mut grid.pressure, bounds))
-        .enumerate()
-        .map(|(k, (((diag, inv_diag), rhs), pressure))| {
-            let base = bounds[k];
-            let mine = &cells[share(k)..share(k + 1)];
-            Box::new(move || {
-                for v in [&mut *diag, &mut *inv_diag, &mut *rhs] {
-                    v.fill(0.0);
-                }
-                // Pressure is zero outside the fluid; inside it keeps last step's value as a
-                // warm start. A select on every cell, so that the loop runs in vector registers.
-                let types = &fields.types[base..base + pressure.len()];
-                for (p, &t) in pressure.iter_mut().zip(types) {
-                    *p = if t == CellType::Fluid { *p } else { 0.0 };
-                }
-                let rows = assembly::Rows {
-                    diag: &mut *diag,
-                    inv_diag,
-                    rhs,
-                    base,
-                };
-                assembly::assemble_into(rows, fields, mine, sub_cell);
-                // Walled in on every side: no equation, and no pressure.
-                for &c in mine {
-                    let c = c as usize - base;
-                    if diag[c] == 0.0 {
-                        pressure[c] = 0.0;
-                    }
-                }
-            }) as Job
-        })
-        .collect();
-    exec.run(jobs);
+    let pressure = &mut grid.pressure;
+    assemble_in_pieces(system, fields, cells, pressure, sub_cell, exec);
+    system.cut.active = grid.cut.active();
+    if system.cut.active {
+        assembly::assemble_cut_rows(system, fields, &grid.cut, sub_cell, pressure);
+    }
     // The colour lists serve only SOR's red-black sweeps.
     if params.solver == PressureSolver::Sor {
         for &c in &grid.fluid_cells {
@@ -259,7 +250,10 @@ pub fn project(
             (out.iterations, out.residual)
         }
     };
-    apply_pressure_gradient(grid, sub_cell, exec);
+    gradient::apply_pressure_gradient(grid, sub_cell, exec);
+    if grid.cut.active() {
+        gradient::close_cut_faces(grid);
+    }
 
     // The divergence error left behind, in 1/s: per run of fluid cells on `exec` (the largest
     // error and the sum of squares, the sums added in run order).
@@ -294,6 +288,73 @@ pub fn project(
         div_max: max,
         div_rms: (sum2 / count).sqrt() as f32,
     }
+}
+
+/// The assembly in pieces of the grid that each hold a share of the fluid cells `cells`, each
+/// cleared, warm-started and assembled as its own job.
+fn assemble_in_pieces(
+    system: &mut PressureSystem,
+    fields: &assembly::Fields,
+    cells: &[u32],
+    pressure: &mut [f32],
+    sub_cell: bool,
+    exec: &impl Executor,
+) {
+    let n = pressure.len();
+    // The grid in pieces that each hold a share of the fluid cells: piece `k` runs from its
+    // first fluid cell to the next piece's (the first from cell 0, the last to the end).
+    let m = cells.len();
+    let pieces = if m < split_from(exec, usize::MAX, ASSEMBLY_PARALLEL_FLUID) {
+        1
+    } else {
+        CHUNKS
+    };
+    // Piece `k`'s fluid cells are `cells[share(k)..share(k + 1)]`.
+    let share = |k: usize| k * m / pieces;
+    let mut bounds = [n; CHUNKS + 1];
+    bounds[0] = 0;
+    for (k, b) in bounds.iter_mut().enumerate().take(pieces).skip(1) {
+        *b = cells[share(k)] as usize;
+    }
+    let bounds = &bounds[..=pieces];
+    let share = &share;
+    let jobs: Vec<Job> = split_at_bounds(&mut system.diag, bounds)
+        .into_iter()
+        .zip(split_at_bounds(&mut system.inv_diag, bounds))
+        .zip(split_at_bounds(&mut system.rhs, bounds))
+        .zip(split_at_bounds(pressure, bounds))
+        .enumerate()
+        .map(|(k, (((diag, inv_diag), rhs), pressure))| {
+            let base = bounds[k];
+            let mine = &cells[share(k)..share(k + 1)];
+            Box::new(move || {
+                for v in [&mut *diag, &mut *inv_diag, &mut *rhs] {
+                    v.fill(0.0);
+                }
+                // Pressure is zero outside the fluid; inside it keeps last step's value as a
+                // warm start. A select on every cell, so that the loop runs in vector registers.
+                let types = &fields.types[base..base + pressure.len()];
+                for (p, &t) in pressure.iter_mut().zip(types) {
+                    *p = if t == CellType::Fluid { *p } else { 0.0 };
+                }
+                let rows = assembly::Rows {
+                    diag: &mut *diag,
+                    inv_diag,
+                    rhs,
+                    base,
+                };
+                assembly::assemble_into(rows, fields, mine, sub_cell);
+                // Walled in on every side: no equation, and no pressure.
+                for &c in mine {
+                    let c = c as usize - base;
+                    if diag[c] == 0.0 {
+                        pressure[c] = 0.0;
+                    }
+                }
+            }) as Job
+        })
+        .collect();
+    exec.run(jobs);
 }
 
 /// The largest divergence error left at the fluid cells `cells` that have an equation, in 1/s,
@@ -379,81 +440,6 @@ fn surface_fraction_of(fluid_density: f32, air_density: f32, reference: f32) -> 
 /// executor whose batches start within a microsecond; a task pool never gets it (about 0.1 ms
 /// a projection at res 200 on one core).
 const ASSEMBLY_PARALLEL_FLUID: usize = 8_192;
-
-/// Fluid cells from which the pressure gradient is cut into chunks for an executor whose
-/// batches start within a microsecond ([`Executor::fine_grained`]); a task pool never gets it
-/// (the pass takes about 0.1 ms at res 200).
-const GRADIENT_PARALLEL_FLUID: usize = 8_192;
-
-/// `u −= ∇p` on every face between a fluid cell and a non-solid neighbour (through the ghost
-/// pressure on faces to air when `sub_cell`).
-///
-/// Every face gets one update, from one cell: a fluid cell updates its left and lower faces
-/// unless they are solid, and its right and upper faces where they lead to air (a face between
-/// two fluid cells is the upper cell's or the right cell's). So the fluid cells can be cut into
-/// chunks that run at once, with the same result.
-fn apply_pressure_gradient(grid: &mut MacGrid, sub_cell: bool, exec: &impl Executor) {
-    let nx = grid.nx;
-    let rest = grid.rest_density;
-    let ghost = sub_cell && rest > 0.0;
-    let (n_u, n_v) = (grid.u.len(), grid.v.len());
-    // Each face is written by one fluid cell only (above), and each cell is in one chunk.
-    let (u, v) = (SharedMut::new(&mut grid.u), SharedMut::new(&mut grid.v));
-    let (pressure, t, density) = (&grid.pressure[..], &grid.cell_type[..], &grid.density[..]);
-    let n = t.len();
-    assert!(pressure.len() == n && density.len() == n && n_u >= n && n_v >= n);
-    let to_air = |c: usize, a: usize, p: f32| {
-        if ghost {
-            p / surface_fraction_in(t, density, rest, c, a)
-        } else {
-            p
-        }
-    };
-    let chunk = |cells: &[u32]| {
-        for &c in cells {
-            let c = c as usize;
-            // Fluid cells lie inside the solid ring, so all four neighbours are in bounds.
-            assert!(c >= nx && c + nx < n);
-            let p = pressure[c];
-            // SAFETY: `c + 1` and `c + nx` are below `n`, which is at most `n_u` and `n_v`
-            // (asserted), and this cell is the only
-            // writer of the faces it updates (see above).
-            unsafe {
-                let (u, v) = (u.ptr(), v.ptr());
-                match t[c - 1] {
-                    CellType::Solid => {}
-                    CellType::Fluid => *u.add(c) -= p - pressure[c - 1],
-                    CellType::Air => *u.add(c) -= to_air(c, c - 1, p),
-                }
-                if t[c + 1] == CellType::Air {
-                    *u.add(c + 1) += to_air(c, c + 1, p);
-                }
-                match t[c - nx] {
-                    CellType::Solid => {}
-                    CellType::Fluid => *v.add(c) -= p - pressure[c - nx],
-                    CellType::Air => *v.add(c) -= to_air(c, c - nx, p),
-                }
-                if t[c + nx] == CellType::Air {
-                    *v.add(c + nx) += to_air(c, c + nx, p);
-                }
-            }
-        }
-    };
-    let cells = &grid.fluid_cells[..];
-    if cells.len() < split_from(exec, usize::MAX, GRADIENT_PARALLEL_FLUID) {
-        chunk(cells);
-        return;
-    }
-    let chunk = &chunk;
-    let jobs: Vec<Job> = chunk_bounds(cells.len())
-        .windows(2)
-        .map(|w| {
-            let part = &cells[w[0]..w[1]];
-            Box::new(move || chunk(part)) as Job
-        })
-        .collect();
-    exec.run(jobs);
-}
 
 #[cfg(test)]
 mod tests;

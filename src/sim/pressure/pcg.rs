@@ -17,6 +17,7 @@
 //! are summed per run and then in run order: the same result on any number of threads.
 
 mod chunks;
+mod mic;
 
 use super::PressureSystem;
 use super::multigrid::Multigrid;
@@ -25,6 +26,7 @@ use crate::sim::lanes::{larger, max_in_lanes};
 use crate::sim::parallel::{CHUNKS, Executor, Job, split_at_bounds, split_from};
 use crate::sim::{CellType, Preconditioner};
 use chunks::CellChunks;
+use mic::{apply_preconditioner, build_preconditioner};
 
 /// Fluid cells below which the vector loops stay on the calling thread (handing eight short
 /// loops to the pool would cost more than they take).
@@ -86,6 +88,14 @@ fn step_solution_body(p: &mut [f32], r: &mut [f32], s: &[f32], z: &[f32], alpha:
     lanes.into_iter().fold(0.0, larger)
 }
 
+/// `y ← x·g`, element by element over `y`.
+#[inline(always)]
+fn scale_body(y: &mut [f32], x: &[f32], g: &[f32]) {
+    for ((y, x), g) in y.iter_mut().zip(x).zip(g) {
+        *y = x * g;
+    }
+}
+
 /// `s ← z + β·s`.
 #[inline(always)]
 fn step_search_body(s: &mut [f32], z: &[f32], beta: f32) {
@@ -117,9 +127,6 @@ avx2_twins! {
     fn step_search / step_search_avx2 = step_search_body(s: &mut [f32], z: &[f32], beta: f32);
 }
 
-const TUNING: f32 = 0.97;
-const SAFETY: f32 = 0.25;
-
 /// Scratch vectors of the solve, reused between steps.
 #[derive(Clone, Debug, Default)]
 pub struct PcgBuffers {
@@ -128,6 +135,10 @@ pub struct PcgBuffers {
     aux: Vec<f32>,
     search: Vec<f32>,
     multigrid: Multigrid,
+    /// Where obstacles cut faces: `√(voxelised diagonal / cut diagonal)` per fluid cell (zero
+    /// elsewhere), and the residual scaled by it ([`CutScaling`]).
+    scale: Vec<f32>,
+    scaled: Vec<f32>,
 }
 
 /// What the solve aims for.
@@ -179,12 +190,13 @@ pub fn solve_pcg(
     // run's range around its pieces, in the same jobs. With the multigrid
     // preconditioner, `z` is written whole by the first V-cycle and `s` copied whole from it
     // before either is read, and MIC(0)'s factor is not used: clearing those three (a megabyte
-    // a projection at res 200, mostly out of cache) would be wasted.
+    // a projection at res 200, mostly out of cache) would be wasted. Where obstacles cut faces
+    // `z` is written only over the fluid, so it is cleared.
     let mic = preconditioner == Preconditioner::Mic0;
     for (v, clear) in [
         (&mut buffers.residual, false),
         (&mut buffers.precon, mic),
-        (&mut buffers.aux, mic),
+        (&mut buffers.aux, mic || system.cut.active),
         (&mut buffers.search, mic),
     ] {
         if clear || v.len() != n {
@@ -215,7 +227,13 @@ pub fn solve_pcg(
         aux: z,
         search: s,
         multigrid,
+        scale,
+        scaled,
     } = buffers;
+    let cut = system.cut.active;
+    if cut {
+        CutScaling::build(system, fluid_cells, scale, scaled);
+    }
 
     // r ← b − A·p, fused with max|r|.
     let p = &*pressure;
@@ -238,8 +256,35 @@ pub fn solve_pcg(
     let precon = &*precon;
     // z ← M⁻¹·r, returning z·r. MIC(0) writes `z` into `aux`; the V-cycle leaves it in the
     // multigrid's finest level, read from there (`M⁻¹·r` is not copied out, nor `r` in).
-    let precondition =
+    let scale = &*scale;
+    let mut precondition =
         |r: &mut Vec<f32>, aux: &mut [f32], multigrid: &mut Multigrid| match preconditioner {
+            _ if cut => {
+                // M⁻¹ = S⁻¹·M_voxel⁻¹·S⁻¹ ([`CutScaling`]), the result in `aux`; the
+                // products run over the fluid's pieces (both are zero outside them).
+                let r = &*r;
+                chunks.map_pieces(exec, scaled, false, (), |y, lo, _| {
+                    scale_body(y, &r[lo..], &scale[lo..]);
+                });
+                match preconditioner {
+                    Preconditioner::Mic0 => {
+                        apply_preconditioner(system, fluid_cells, precon, scaled, aux);
+                        chunks.map_pieces(exec, aux, false, (), |z, lo, _| {
+                            for (z, g) in z.iter_mut().zip(&scale[lo..]) {
+                                *z *= g;
+                            }
+                        });
+                    }
+                    Preconditioner::Multigrid => {
+                        multigrid.apply_in_place(scaled, exec);
+                        let solution = multigrid.solution();
+                        chunks.map_pieces(exec, aux, false, (), |z, lo, _| {
+                            scale_body(z, &solution[lo..], &scale[lo..]);
+                        });
+                    }
+                }
+                chunks.dot(exec, aux, r)
+            }
             Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, aux),
             Preconditioner::Multigrid => {
                 multigrid.apply_in_place(r, exec);
@@ -248,7 +293,7 @@ pub fn solve_pcg(
         };
     let mut sigma = precondition(r, z, multigrid);
     // Both are zero outside the fluid.
-    chunks.copy(exec, s, z_of(preconditioner, z, multigrid));
+    chunks.copy(exec, s, z_of(preconditioner, cut, z, multigrid));
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
@@ -291,7 +336,7 @@ pub fn solve_pcg(
         }
         let sigma_new = precondition(r, z, multigrid);
         let beta = (sigma_new / sigma) as f32;
-        let z = z_of(preconditioner, z, multigrid);
+        let z = z_of(preconditioner, cut, z, multigrid);
         chunks.map_pieces(exec, s, false, (), |s, lo, _| {
             step_search(s, &z[lo..], beta)
         });
@@ -303,11 +348,51 @@ pub fn solve_pcg(
     }
 }
 
-/// Where [`solve_pcg`]'s preconditioner leaves `M⁻¹·r`: in `aux` (MIC(0)) or in the multigrid.
-fn z_of<'a>(preconditioner: Preconditioner, aux: &'a [f32], multigrid: &'a Multigrid) -> &'a [f32] {
+/// Where [`solve_pcg`]'s preconditioner leaves `M⁻¹·r`: in `aux` (MIC(0), or any with cut
+/// faces) or in the multigrid.
+fn z_of<'a>(
+    preconditioner: Preconditioner,
+    cut: bool,
+    aux: &'a [f32],
+    multigrid: &'a Multigrid,
+) -> &'a [f32] {
     match preconditioner {
+        _ if cut => aux,
         Preconditioner::Mic0 => aux,
         Preconditioner::Multigrid => multigrid.solution(),
+    }
+}
+
+/// The preconditioner where obstacles cut faces: the voxelised one (`M_voxel`, built from
+/// [`PressureSystem::diag`]), scaled on both sides by `S⁻¹`, `S = √(D_cut / D_voxel)`.
+///
+/// A cell the obstacle's rim cuts deep has all its faces' coefficients small, so its row of
+/// the cut operator is about its voxelised row times a small factor; `S·A_voxel·S` matches
+/// that, and `S⁻¹·M_voxel·S⁻¹` is still symmetric positive definite. Unscaled, CG needed about
+/// twice the iterations with a disk swept through the tank.
+struct CutScaling;
+
+impl CutScaling {
+    /// Fills `scale` (`S⁻¹` at each fluid cell with an equation, zero elsewhere) and sizes
+    /// `scaled`.
+    fn build(
+        system: &PressureSystem,
+        fluid_cells: &[u32],
+        scale: &mut Vec<f32>,
+        scaled: &mut Vec<f32>,
+    ) {
+        let n = system.diag.len();
+        for v in [&mut *scale, &mut *scaled] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        for &c in fluid_cells {
+            let c = c as usize;
+            let cut = system.cut.diag[c];
+            if cut > 0.0 {
+                scale[c] = (system.diag[c] / cut).sqrt();
+            }
+        }
     }
 }
 
@@ -323,6 +408,15 @@ fn residual_dense_body(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: us
     let (diag, b, centre) = (&system.diag[lo..hi], &system.rhs[lo..hi], &p[lo..hi]);
     let (left, right) = (&p[lo - 1..hi - 1], &p[lo + 1..hi + 1]);
     let (down, up) = (&p[lo - nx..hi - nx], &p[lo + nx..hi + nx]);
+    if system.cut.active {
+        let (cut_diag, w) = (&system.cut.diag[lo..hi], open_shares(system, lo, hi));
+        for k in 0..n {
+            let off = w.0[k] * left[k] + w.1[k] * right[k] + w.2[k] * down[k] + w.3[k] * up[k];
+            let q = b[k] - (cut_diag[k] * centre[k] - off);
+            r[k] = if diag[k] != 0.0 { q } else { 0.0 };
+        }
+        return max_abs_body(r);
+    }
     for k in 0..n {
         let q = b[k] - (diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]));
         r[k] = if diag[k] != 0.0 { q } else { 0.0 };
@@ -349,6 +443,15 @@ fn apply_dense_body(
     let (diag, centre) = (&system.diag[lo..hi], &s[lo..hi]);
     let (left, right) = (&s[lo - 1..hi - 1], &s[lo + 1..hi + 1]);
     let (down, up) = (&s[lo - nx..hi - nx], &s[lo + nx..hi + nx]);
+    if system.cut.active {
+        let (cut_diag, w) = (&system.cut.diag[lo..hi], open_shares(system, lo, hi));
+        for k in 0..n {
+            let off = w.0[k] * left[k] + w.1[k] * right[k] + w.2[k] * down[k] + w.3[k] * up[k];
+            let q = cut_diag[k] * centre[k] - off;
+            z[k] = if diag[k] != 0.0 { q } else { 0.0 };
+        }
+        return dot_lanes_body(centre, z, lanes);
+    }
     for k in 0..n {
         let q = diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]);
         z[k] = if diag[k] != 0.0 { q } else { 0.0 };
@@ -356,56 +459,17 @@ fn apply_dense_body(
     dot_lanes_body(centre, z, lanes)
 }
 
-/// MIC(0) factor: `precon[c] = 1/√e_c`, zero outside the fluid.
-fn build_preconditioner(system: &PressureSystem, fluid_cells: &[u32], precon: &mut [f32]) {
-    let nx = system.nx;
-    let fluid = |c: usize| system.diag[c] > 0.0;
-    for &c in fluid_cells {
-        let c = c as usize;
-        let diag = system.diag[c];
-        if diag == 0.0 {
-            continue;
-        }
-        // Off-diagonals are −1 between fluid cells, so (A⁺·precon)² is precon².
-        let left = if fluid(c - 1) { precon[c - 1] } else { 0.0 };
-        let below = if fluid(c - nx) { precon[c - nx] } else { 0.0 };
-        let left_up = if fluid(c - 1 + nx) { left * left } else { 0.0 };
-        let below_right = if fluid(c - nx + 1) {
-            below * below
-        } else {
-            0.0
-        };
-        let mut e = diag - left * left - below * below - TUNING * (left_up + below_right);
-        if e < SAFETY * diag {
-            e = diag;
-        }
-        precon[c] = 1.0 / e.sqrt();
-    }
-}
-
-/// `z ← M⁻¹·r` by a forward then a backward triangular solve, in place in `z`; returns `z·r`.
-fn apply_preconditioner(
-    system: &PressureSystem,
-    fluid_cells: &[u32],
-    precon: &[f32],
-    r: &[f32],
-    z: &mut [f32],
-) -> f64 {
-    let nx = system.nx;
-    // `precon` and `z` are zero outside the fluid, so non-fluid neighbours drop out.
-    for &c in fluid_cells {
-        let c = c as usize;
-        let t = r[c] + precon[c - 1] * z[c - 1] + precon[c - nx] * z[c - nx];
-        z[c] = t * precon[c];
-    }
-    let mut zr = 0.0f64;
-    for &c in fluid_cells.iter().rev() {
-        let c = c as usize;
-        let v = (z[c] + precon[c] * (z[c + 1] + z[c + nx])) * precon[c];
-        z[c] = v;
-        zr += v as f64 * r[c] as f64;
-    }
-    zr
+/// The open shares of the left, right, lower and upper faces of the cells `lo..hi`, where
+/// obstacles cut faces ([`super::CutOperator`]).
+#[inline(always)]
+fn open_shares(system: &PressureSystem, lo: usize, hi: usize) -> (&[f32], &[f32], &[f32], &[f32]) {
+    let (k, nx) = (&system.cut, system.nx);
+    (
+        &k.open_u[lo..hi],
+        &k.open_u[lo + 1..hi + 1],
+        &k.open_v[lo..hi],
+        &k.open_v[lo + nx..hi + nx],
+    )
 }
 
 #[cfg(test)]

@@ -16,6 +16,16 @@ use super::PressureSystem;
 /// Updates the cells of one colour.
 fn sweep(system: &PressureSystem, pressure: &mut [f32], cells: &[u32], omega: f32) {
     let nx = system.nx;
+    if system.cut.active {
+        // Where obstacles cut faces, each neighbour counts by its face's open share.
+        for &c in cells {
+            let c = c as usize;
+            let sum = system.cut_neighbour_sum(pressure, c);
+            let gs = (system.rhs[c] + sum) * system.cut.inv_diag[c];
+            pressure[c] += omega * (gs - pressure[c]);
+        }
+        return;
+    }
     for &c in cells {
         let c = c as usize;
         let sum = pressure[c - 1] + pressure[c + 1] + pressure[c - nx] + pressure[c + nx];

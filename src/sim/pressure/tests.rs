@@ -1,6 +1,7 @@
 //! Tests of the projection: the ghost-fluid surface, the same bits on a team, the divergence left, PCG against SOR.
 
 use super::super::parallel::Serial;
+use super::gradient::{GRADIENT_PARALLEL_FLUID, apply_pressure_gradient};
 use super::*;
 use glam::Vec2;
 
@@ -277,4 +278,158 @@ fn pcg_needs_far_fewer_iterations_than_sor_for_the_same_residual() {
         sor.residual,
         pcg.residual
     );
+}
+
+/// [`ragged_pool`] with a disk moving through it that cuts the faces it crosses: the cells it
+/// covers whole are solid, its rim cells fluid (the water is all round them).
+fn pool_with_cut_disk() -> MacGrid {
+    use crate::sim::{Obstacle, Walls, boundary};
+    let mut grid = ragged_pool();
+    let disk = Obstacle {
+        velocity: Vec2::new(0.8, -0.3),
+        ..Obstacle::at_rest(Vec2::new(0.7137, 0.3052), 0.1234)
+    };
+    boundary::mark_solids(&mut grid, &[disk], &Walls::default(), true);
+    for c in 0..grid.len() {
+        if grid.solid[c] {
+            grid.cell_type[c] = CellType::Solid;
+        }
+    }
+    grid.fluid_cells = (0..grid.len() as u32)
+        .filter(|&c| grid.cell_type[c as usize] == CellType::Fluid)
+        .collect();
+    grid.enforce_solid_velocities();
+    grid
+}
+
+#[test]
+fn a_projection_with_cut_faces_leaves_no_flux_through_the_disk() {
+    let template = pool_with_cut_disk();
+    let cut = &template.cut;
+    assert!(
+        cut.open_u.iter().any(|&w| w > 0.0 && w < 1.0),
+        "no face is cut"
+    );
+    assert!(
+        cut.open_v.iter().any(|&w| w > 0.0 && w < 1.0),
+        "no face is cut"
+    );
+    // The divergence that counts is the cut one: each face's open share at the water's
+    // velocity, the rest at the disk's (`MacGrid::divergence` reads the cut faces).
+    let div_max = |g: &MacGrid, diag: &[f32]| {
+        g.fluid_cells
+            .iter()
+            .map(|&c| c as usize)
+            .filter(|&c| diag[c] > 0.0)
+            .map(|c| g.divergence(c).abs())
+            .fold(0.0, f32::max)
+    };
+    for (solver, preconditioner, tolerance) in [
+        (
+            PressureSolver::Pcg,
+            crate::sim::Preconditioner::Multigrid,
+            1e-4,
+        ),
+        (PressureSolver::Pcg, crate::sim::Preconditioner::Mic0, 1e-4),
+        (
+            PressureSolver::Sor,
+            crate::sim::Preconditioner::Multigrid,
+            2e-3,
+        ),
+    ] {
+        let mut grid = template.clone();
+        let params = FluidParams {
+            solver,
+            preconditioner,
+            sor_iterations: 3000,
+            tolerance,
+            max_iterations: 500,
+            drift_compensation: false,
+            ..Default::default()
+        };
+        let mut workspace = PressureWorkspace::default();
+        let before = template
+            .fluid_cells
+            .iter()
+            .map(|&c| template.divergence(c as usize).abs())
+            .fold(0.0, f32::max);
+        let stats = project(
+            &mut grid,
+            &mut workspace,
+            &params,
+            1.0 / 60.0,
+            true,
+            &Serial,
+        );
+        let after = div_max(&grid, &workspace.system.cut.diag);
+        assert!(
+            after <= 1.5 * tolerance * before,
+            "{solver:?}/{preconditioner:?}: {after} against {before} ({} iterations)",
+            stats.iterations
+        );
+        assert!((stats.div_max - after * grid.inv_cell_size).abs() < 1e-2);
+        // A face the disk closes whole takes the disk's velocity, whatever the pressure: such
+        // faces are rare (both neighbours must poke out), so one of the rim's is closed here.
+        let mut closed = template.clone();
+        let f = (0..closed.len())
+            .find(|&c| {
+                let w = closed.cut.open_u[c];
+                w > 0.0 && w < 1.0 && closed.cell_type[c] == CellType::Fluid
+            })
+            .unwrap();
+        closed.cut.open_u[f] = 0.0;
+        project(
+            &mut closed,
+            &mut workspace,
+            &params,
+            1.0 / 60.0,
+            false,
+            &Serial,
+        );
+        assert_eq!(closed.u[f], closed.cut.solid_u[f]);
+        assert_eq!(closed.u[f], 0.8);
+        // The same solve blind to the open shares leaves flux through the disk's rim.
+        let mut blind = template.clone();
+        let shares = std::mem::take(&mut blind.cut);
+        project(
+            &mut blind,
+            &mut workspace,
+            &params,
+            1.0 / 60.0,
+            false,
+            &Serial,
+        );
+        blind.cut = shares;
+        let left = div_max(&blind, &workspace.system.diag);
+        assert!(
+            left > 20.0 * after,
+            "blind to the cut faces: {left} against {after}"
+        );
+    }
+}
+
+#[test]
+fn a_projection_with_cut_faces_is_the_same_bits_on_a_team_as_on_one_thread() {
+    let grid = pool_with_cut_disk();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let team = crate::sim::team::Team::new(3);
+    for sub_cell in [false, true] {
+        let params = FluidParams {
+            sub_cell_surface: sub_cell,
+            ..FluidParams::default()
+        };
+        let (mut serial, mut threaded) = (grid.clone(), grid.clone());
+        let (mut a_ws, mut b_ws) = (PressureWorkspace::default(), PressureWorkspace::default());
+        let a = project(&mut serial, &mut a_ws, &params, 1.0 / 60.0, true, &Serial);
+        let b = project(&mut threaded, &mut b_ws, &params, 1.0 / 60.0, true, &team);
+        assert_eq!(a, b, "stats, sub-cell {sub_cell}");
+        assert!(a.iterations > 0, "the solve did nothing");
+        for (name, x, y) in [
+            ("pressure", &serial.pressure, &threaded.pressure),
+            ("u", &serial.u, &threaded.u),
+            ("v", &serial.v, &threaded.v),
+        ] {
+            assert!(bits(x) == bits(y), "{name} differs, sub-cell {sub_cell}");
+        }
+    }
 }

@@ -76,6 +76,7 @@ impl SceneSpec {
             params: FluidParams {
                 gravity: Vec2::new(0.0, -self.gravity),
                 sub_cell_surface: self.sub_cell_surface,
+                cut_solid_faces: self.cut_solid_faces,
                 transfer: self.transfer,
                 advection: self.advection,
                 separation_distance: self.separation_distance,

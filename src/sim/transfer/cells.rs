@@ -21,6 +21,9 @@ pub fn classify_cells(grid: &mut MacGrid, positions: &[Vec2]) {
             grid.cell_type[c] = CellType::Fluid;
         }
     }
+    if grid.cut.active() {
+        super::super::cut_faces::wet_cut_cells(grid);
+    }
     fill_enclosed_holes(grid);
     collect_fluid_cells(grid);
 }

@@ -128,6 +128,9 @@ pub fn particles_to_grid(
     grid.enforce_solid_velocities_on(exec);
     let rows = grid.row_bands(exec);
     mark_cell_types(grid, &buffers.chunks, &rows, exec);
+    if grid.cut.active() {
+        super::cut_faces::wet_cut_cells(grid);
+    }
     fill_enclosed_holes_on(grid, &rows, exec);
     collect_fluid_cells_on(grid, &mut buffers.lists, &rows, exec);
 }
