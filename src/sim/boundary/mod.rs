@@ -104,7 +104,7 @@ impl Tank {
 
 /// Marks the tank walls, the user's walls and every obstacle solid on the grid, with the
 /// obstacles' velocities. With `cut`, obstacles that are not free bodies cut the faces they
-/// cross instead of being voxelised ([`cut_faces`](super::cut_faces)).
+/// cross instead of being voxelised ([`cut_faces`]).
 pub fn mark_solids(grid: &mut MacGrid, obstacles: &[Obstacle], walls: &Walls, cut: bool) {
     grid.reset_solids();
     if walls.any() && walls.cells.len() == grid.solid.len() {
