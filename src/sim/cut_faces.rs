@@ -131,39 +131,48 @@ pub fn cut_circle(grid: &mut MacGrid, center: Vec2, radius: f32, velocity: Vec2)
             }
             // The cell's left and bottom faces; the right and top ones of the box's last
             // column and row below.
-            cut_u(grid, i, j, center, radius, velocity.x);
-            cut_v(grid, i, j, center, radius, velocity.y);
+            let circle = (center, radius);
+            cut_face(grid, (i, j), circle, velocity, true);
+            cut_face(grid, (i, j), circle, velocity, false);
             if i == i1 && i + 1 < nx {
-                cut_u(grid, i + 1, j, center, radius, velocity.x);
+                cut_face(grid, (i + 1, j), circle, velocity, true);
             }
             if j == j1 && j + 1 < ny {
-                cut_v(grid, i, j + 1, center, radius, velocity.y);
+                cut_face(grid, (i, j + 1), circle, velocity, false);
             }
         }
     }
 }
 
-/// The `u` face of cell `(i, j)` (at `x = i·h`) loses what the circle covers of it.
-fn cut_u(grid: &mut MacGrid, i: usize, j: usize, center: Vec2, radius: f32, speed: f32) {
+/// A face of cell `(i, j)` loses what the circle covers of it: its `u` face (at `x = i·h`)
+/// when `vertical`, else its `v` face (at `y = j·h`).
+fn cut_face(
+    grid: &mut MacGrid,
+    (i, j): (usize, usize),
+    circle: (Vec2, f32),
+    v: Vec2,
+    vertical: bool,
+) {
+    let (center, radius) = circle;
     let h = grid.cell_size;
-    let (x, y0) = (i as f32 * h, j as f32 * h);
-    let share = covered(y0, y0 + h, x - center.x, center.y, radius) / h;
+    let corner = Vec2::new(i as f32, j as f32) * h;
+    // The face's line, where it starts along it, and the obstacle's velocity across it.
+    let (line, start, axis) = if vertical {
+        (corner.x - center.x, corner.y, 0)
+    } else {
+        (corner.y - center.y, corner.x, 1)
+    };
+    let share = covered(start, start + h, line, center[1 - axis], radius) / h;
     if share > 0.0 {
         let f = i + j * grid.nx;
-        grid.cut.open_u[f] = (grid.cut.open_u[f] - share).max(0.0);
-        grid.cut.solid_u[f] = speed;
-    }
-}
-
-/// The `v` face of cell `(i, j)` (at `y = j·h`) loses what the circle covers of it.
-fn cut_v(grid: &mut MacGrid, i: usize, j: usize, center: Vec2, radius: f32, speed: f32) {
-    let h = grid.cell_size;
-    let (x0, y) = (i as f32 * h, j as f32 * h);
-    let share = covered(x0, x0 + h, y - center.y, center.x, radius) / h;
-    if share > 0.0 {
-        let f = i + j * grid.nx;
-        grid.cut.open_v[f] = (grid.cut.open_v[f] - share).max(0.0);
-        grid.cut.solid_v[f] = speed;
+        let k = &mut grid.cut;
+        let (open, solid) = if vertical {
+            (&mut k.open_u, &mut k.solid_u)
+        } else {
+            (&mut k.open_v, &mut k.solid_v)
+        };
+        open[f] = (open[f] - share).max(0.0);
+        solid[f] = v[axis];
     }
 }
 

@@ -66,6 +66,18 @@ fn a_sparse_or_packed_cell_beyond_moves_the_reference_only_within_its_range() {
     assert_eq!(surface_reference(CellType::Air, 3.0, rest), rest);
 }
 
+/// The default parameters with the free surface at the air cells' centres, then inside its
+/// cell.
+fn with_each_surface() -> [(bool, FluidParams); 2] {
+    [false, true].map(|sub_cell| {
+        let params = FluidParams {
+            sub_cell_surface: sub_cell,
+            ..FluidParams::default()
+        };
+        (sub_cell, params)
+    })
+}
+
 /// A box of fluid cells with a random-ish velocity field, open at the top.
 fn messy_grid() -> MacGrid {
     let mut grid = MacGrid::new(24, 20, 0.05);
@@ -153,11 +165,7 @@ fn a_whole_projection_is_the_same_bits_on_a_team_as_on_one_thread() {
     assert!(grid.fluid_cells.len() >= ASSEMBLY_PARALLEL_FLUID);
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     let team = crate::sim::team::Team::new(3);
-    for sub_cell in [false, true] {
-        let params = FluidParams {
-            sub_cell_surface: sub_cell,
-            ..FluidParams::default()
-        };
+    for (sub_cell, params) in with_each_surface() {
         // The team's workspace starts with last step's leftovers in every cell: each piece
         // must clear its own stretch.
         let mut stale = PressureWorkspace::default();
@@ -413,11 +421,7 @@ fn a_projection_with_cut_faces_is_the_same_bits_on_a_team_as_on_one_thread() {
     let grid = pool_with_cut_disk();
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     let team = crate::sim::team::Team::new(3);
-    for sub_cell in [false, true] {
-        let params = FluidParams {
-            sub_cell_surface: sub_cell,
-            ..FluidParams::default()
-        };
+    for (sub_cell, params) in with_each_surface() {
         let (mut serial, mut threaded) = (grid.clone(), grid.clone());
         let (mut a_ws, mut b_ws) = (PressureWorkspace::default(), PressureWorkspace::default());
         let a = project(&mut serial, &mut a_ws, &params, 1.0 / 60.0, true, &Serial);
