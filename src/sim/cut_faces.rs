@@ -92,8 +92,7 @@ fn covered(lo: f32, hi: f32, across: f32, along: f32, radius: f32) -> f32 {
 
 /// Cuts the faces of the circle at `center` of `radius`, moving at `velocity`: cells it covers
 /// whole become solid with its velocity, the others whose centre lies within a cell of it become
-/// its rim cells, and every
-/// interior face it crosses loses the covered share of its length. [`reset`] first;
+/// its rim cells, and every interior face it crosses loses the covered share of its length. [`reset`] first;
 /// [`finish`] once every obstacle is in.
 pub fn cut_circle(grid: &mut MacGrid, center: Vec2, radius: f32, velocity: Vec2) {
     if !grid.cut.active() {
@@ -186,8 +185,8 @@ pub fn finish(grid: &mut MacGrid) {
     let nx = grid.nx;
     let solid = &grid.solid;
     let k = &mut grid.cut;
-    let cells: Vec<usize> = k.box_cells(nx).collect();
-    for c in cells {
+    let boxes = std::mem::take(&mut k.boxes);
+    for c in cells_in_boxes(&boxes, nx) {
         if k.open_u[c] < 1.0 {
             let touches = solid[c] || c % nx == 0 || solid[c - 1];
             if touches {
@@ -205,6 +204,7 @@ pub fn finish(grid: &mut MacGrid) {
             }
         }
     }
+    k.boxes = boxes;
     k.cells.sort_unstable();
     k.cells.dedup();
     k.cells.retain(|&c| !solid[c as usize]);
@@ -219,8 +219,9 @@ pub fn finish(grid: &mut MacGrid) {
 /// obstacle's push escapes. A rim cell open to air beyond the rim (where the obstacle breaks the
 /// surface, or the cavity behind a fast one) stays air: with a disk dragged at 0.5 m/s under
 /// still water, 0.4 cells a step within one and a half cells of it are air at res 50 (1.7 at
-/// res 100; round the voxelised disk 0 and 0.3). The pass repeats until no rim cell changes, which gives the same cells in any order
-/// (whether a cell may turn depends only on cells outside the rim, which do not change).
+/// res 100; round the voxelised disk 0 and 0.3). The pass repeats until no rim cell changes,
+/// which gives the same cells in any order (whether a cell may turn depends only on cells
+/// outside the rim, which do not change).
 pub fn wet_cut_cells(grid: &mut MacGrid) {
     use super::CellType::{Air, Fluid};
     let nx = grid.nx;

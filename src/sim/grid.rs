@@ -103,13 +103,6 @@ pub struct CutFaces {
     pub boxes: Vec<[usize; 4]>,
 }
 
-impl CutFaces {
-    /// Every cell of the boxes, row by row (a cell in two boxes comes twice).
-    pub fn box_cells(&self, nx: usize) -> impl Iterator<Item = usize> + '_ {
-        cells_in_boxes(&self.boxes, nx)
-    }
-}
-
 /// Every cell of the boxes `[i0, j0, i1, j1)` on a grid `nx` cells across, row by row.
 pub fn cells_in_boxes(boxes: &[[usize; 4]], nx: usize) -> impl Iterator<Item = usize> + '_ {
     boxes.iter().flat_map(move |&[i0, j0, i1, j1]| {
@@ -122,6 +115,21 @@ impl CutFaces {
     #[inline]
     pub fn active(&self) -> bool {
         !self.open_u.is_empty()
+    }
+
+    /// Every cell of the boxes, row by row (a cell in two boxes comes twice).
+    pub fn box_cells(&self, nx: usize) -> impl Iterator<Item = usize> + '_ {
+        cells_in_boxes(&self.boxes, nx)
+    }
+
+    /// Outflow of cell `c` of a grid `nx` cells across with face velocities `u` and `v`, in
+    /// face-velocity units: through each face its open share at the face's velocity plus the
+    /// rest at the obstacle's.
+    #[inline]
+    pub fn divergence(&self, u: &[f32], v: &[f32], nx: usize, c: usize) -> f32 {
+        let flux_u = |f: usize| self.open_u[f] * u[f] + (1.0 - self.open_u[f]) * self.solid_u[f];
+        let flux_v = |f: usize| self.open_v[f] * v[f] + (1.0 - self.open_v[f]) * self.solid_v[f];
+        flux_u(c + 1) - flux_u(c) + flux_v(c + nx) - flux_v(c)
     }
 }
 
@@ -283,11 +291,7 @@ impl MacGrid {
     #[inline]
     pub fn divergence(&self, c: usize) -> f32 {
         if self.cut.active() {
-            let k = &self.cut;
-            let nx = self.nx;
-            let flux_u = |f: usize| k.open_u[f] * self.u[f] + (1.0 - k.open_u[f]) * k.solid_u[f];
-            let flux_v = |f: usize| k.open_v[f] * self.v[f] + (1.0 - k.open_v[f]) * k.solid_v[f];
-            return flux_u(c + 1) - flux_u(c) + flux_v(c + nx) - flux_v(c);
+            return self.cut.divergence(&self.u, &self.v, self.nx, c);
         }
         self.u[c + 1] - self.u[c] + self.v[c + self.nx] - self.v[c]
     }

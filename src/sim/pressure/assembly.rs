@@ -205,8 +205,6 @@ pub(super) fn assemble_cut_rows(
         to.extend_from_slice(from);
     }
     let (t, d) = (f.types, f.density);
-    let flux_u = |k: usize| cut.open_u[k] * f.u[k] + (1.0 - cut.open_u[k]) * cut.solid_u[k];
-    let flux_v = |k: usize| cut.open_v[k] * f.v[k] + (1.0 - cut.open_v[k]) * cut.solid_v[k];
     for c in cut.box_cells(nx) {
         if t[c] != CellType::Fluid {
             continue;
@@ -240,7 +238,7 @@ pub(super) fn assemble_cut_rows(
         } else {
             drift_for(d[c] / rest, f.drift)
         };
-        let divergence = flux_u(c + 1) - flux_u(c) + flux_v(c + nx) - flux_v(c);
+        let divergence = cut.divergence(f.u, f.v, nx, c);
         system.diag[c] = voxel;
         system.inv_diag[c] = 1.0 / voxel;
         op.diag[c] = open;
