@@ -31,6 +31,8 @@ pub(super) struct Forced {
     pub(super) surface: Option<bool>,
     /// How particles move (`Some(true)`: the midpoint rule).
     pub(super) midpoint: Option<bool>,
+    /// Whether obstacles cut faces (`Some(true)`: fractional face weights).
+    pub(super) cut_faces: Option<bool>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -103,7 +105,8 @@ pub(super) fn run_scene(
     )
 }
 
-/// [`run_scene`], with the free surface and the particles' moves forced as `forced` says.
+/// [`run_scene`], with the free surface, the particles' moves and the obstacles' faces forced
+/// as `forced` says.
 fn run_scene_with(
     settings: &FluidSettings,
     scene: SceneKind,
@@ -124,6 +127,11 @@ fn run_scene_with(
         app.world_mut()
             .resource_mut::<FluidSettings>()
             .midpoint_advection = midpoint;
+    }
+    if let Some(cut) = forced.cut_faces {
+        app.world_mut()
+            .resource_mut::<FluidSettings>()
+            .cut_solid_faces = cut;
     }
     app.world_mut().run_schedule(FixedMain);
     if let Some(fraction) = keep_below {
@@ -377,6 +385,19 @@ pub(super) fn configs(quick: bool) -> Vec<Config> {
                 },
             });
         }
+        // The solid boundary (Batty et al. 2007): only the tank has an obstacle, so the point
+        // moves the speed and the tank's divergence alone.
+        out.push(Config {
+            label: "obstacles cut faces".into(),
+            group: "boundary",
+            settings: d.clone(),
+            resolution: 100,
+            is_default: false,
+            forced: Forced {
+                cut_faces: Some(true),
+                ..Forced::default()
+            },
+        });
     }
     // How particles move, on every scene over the files' choices (the tank's is the midpoint
     // rule, the others' Euler).

@@ -293,6 +293,13 @@ impl MacGrid {
         if self.cut.active() {
             return self.cut.divergence(&self.u, &self.v, self.nx, c);
         }
+        self.whole_face_divergence(c)
+    }
+
+    /// [`Self::divergence`] of a cell whose four faces are whole: the same bits as the cut
+    /// divergence there (open shares of 1 and obstacle velocities of 0 change no sum).
+    #[inline]
+    pub fn whole_face_divergence(&self, c: usize) -> f32 {
         self.u[c + 1] - self.u[c] + self.v[c + self.nx] - self.v[c]
     }
 

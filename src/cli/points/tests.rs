@@ -19,13 +19,39 @@ fn a_boundary_point_forces_its_free_surface_on_every_scene() {
     let (file, sub_cell, cell) = (run(None), run(Some(true)), run(Some(false)));
     assert_eq!(speeds(&file), speeds(&sub_cell));
     assert_ne!(speeds(&file), speeds(&cell));
-    // And the chart has both boundary points.
+    // And the chart has the three boundary points.
     let labels: Vec<String> = configs(false)
         .into_iter()
         .filter(|c| c.group == "boundary")
         .map(|c| c.label)
         .collect();
-    assert_eq!(labels, ["cell surface", "sub-cell surface"]);
+    assert_eq!(
+        labels,
+        ["cell surface", "sub-cell surface", "obstacles cut faces"]
+    );
+}
+
+#[test]
+fn the_cut_faces_point_cuts_the_tanks_obstacle_over_its_scene_file() {
+    // The tank's file keeps its obstacle voxelised; the point's run cuts its faces (the
+    // projection then has cut rows, and the flow differs), and forcing voxels changes nothing.
+    let d = FluidSettings::default();
+    let run = |cut_faces| {
+        let forced = Forced {
+            cut_faces,
+            ..Forced::default()
+        };
+        run_scene_with(&d, SceneKind::Tank, 24, 20, None, forced)
+    };
+    let energy = |h: &[StepDiagnostics]| h.iter().map(|d| d.kinetic_energy).collect::<Vec<_>>();
+    let (file, cut, voxel) = (run(None), run(Some(true)), run(Some(false)));
+    assert_eq!(energy(&file), energy(&voxel));
+    assert_ne!(energy(&file), energy(&cut));
+    let point = configs(false)
+        .into_iter()
+        .find(|c| c.label == "obstacles cut faces")
+        .expect("the chart has a cut-faces point");
+    assert_eq!(point.forced.cut_faces, Some(true));
 }
 
 #[test]

@@ -20,7 +20,7 @@
 //! the fluid cells and each assembled (and cleared before) on its own thread: the projection
 //! does so on the step's team from 8,192 fluid cells, the same bits as one stretch.
 
-use super::PressureSystem;
+use super::{CutRow, PressureSystem};
 use super::{drift_for, surface_fraction_of, surface_reference};
 use crate::sim::cpu::avx2_twins;
 use crate::sim::{CellType, CutFaces};
@@ -177,11 +177,11 @@ fn run_body<const SUB_CELL: bool>(
 /// shares; zeroes `pressure` at a cell that is left without an equation.
 ///
 /// Away from the obstacles every face is whole, where the cut row is the voxelised one to the
-/// bit (open shares of 1 and obstacle velocities of 0 change no sum), so the cut diagonal
-/// starts as a copy and only the cells of the obstacles' boxes are made again, one by one.
+/// bit (open shares of 1 and obstacle velocities of 0 change no sum), so the cut operator holds
+/// only the rows of the obstacles' boxes, made again one by one.
 /// Each neighbour's weight is as in [`run_body`] (0 through a solid, 1, or the ghost weight to
-/// air); the voxelised diagonal (`system.diag`, the preconditioners') sums the weights, the cut
-/// one (`system.cut.diag`) sums them times each face's open share. The right-hand side is the
+/// air); the voxelised diagonal (`system.diag`, the coarse levels' and MIC(0)'s) sums the
+/// weights, the cut one ([`CutRow::diag`]) sums them times each face's open share. The right-hand side is the
 /// drift target minus the cut divergence, whose flux through a face is its open share at the
 /// face's velocity and the rest at the obstacle's. A cell whose every face is closed or solid
 /// has no equation in either.
@@ -194,16 +194,8 @@ pub(super) fn assemble_cut_rows(
 ) {
     let (nx, rest) = (f.nx, f.rest_density);
     let sub_cell = sub_cell && rest > 0.0;
-    let op = &mut system.cut;
-    for (to, from) in [
-        (&mut op.diag, &system.diag),
-        (&mut op.inv_diag, &system.inv_diag),
-        (&mut op.open_u, &cut.open_u),
-        (&mut op.open_v, &cut.open_v),
-    ] {
-        to.clear();
-        to.extend_from_slice(from);
-    }
+    let rows = &mut system.cut.rows;
+    rows.clear();
     let (t, d) = (f.types, f.density);
     for c in cut.box_cells(nx) {
         if t[c] != CellType::Fluid {
@@ -217,20 +209,26 @@ pub(super) fn assemble_cut_rows(
             }
             _ => 1.0,
         };
-        let sides = [
-            (weight(c - 1, c + 1), cut.open_u[c]),
-            (weight(c + 1, c - 1), cut.open_u[c + 1]),
-            (weight(c - nx, c + nx), cut.open_v[c]),
-            (weight(c + nx, c - nx), cut.open_v[c + nx]),
+        let shares = [
+            cut.open_u[c],
+            cut.open_u[c + 1],
+            cut.open_v[c],
+            cut.open_v[c + nx],
         ];
-        let voxel = ((sides[0].0 + sides[1].0) + sides[2].0) + sides[3].0;
-        let open = ((sides[0].0 * sides[0].1 + sides[1].0 * sides[1].1) + sides[2].0 * sides[2].1)
-            + sides[3].0 * sides[3].1;
+        let weights = [
+            weight(c - 1, c + 1),
+            weight(c + 1, c - 1),
+            weight(c - nx, c + nx),
+            weight(c + nx, c - nx),
+        ];
+        let voxel = ((weights[0] + weights[1]) + weights[2]) + weights[3];
+        let open = ((weights[0] * shares[0] + weights[1] * shares[1]) + weights[2] * shares[2])
+            + weights[3] * shares[3];
         if open == 0.0 {
             for v in [&mut system.diag, &mut system.inv_diag, &mut system.rhs] {
                 v[c] = 0.0;
             }
-            (op.diag[c], op.inv_diag[c], pressure[c]) = (0.0, 0.0, 0.0);
+            pressure[c] = 0.0;
             continue;
         }
         let target = if f.drift == 0.0 {
@@ -241,10 +239,17 @@ pub(super) fn assemble_cut_rows(
         let divergence = cut.divergence(f.u, f.v, nx, c);
         system.diag[c] = voxel;
         system.inv_diag[c] = 1.0 / voxel;
-        op.diag[c] = open;
-        op.inv_diag[c] = 1.0 / open;
         system.rhs[c] = target - divergence;
+        rows.push(CutRow {
+            cell: c as u32,
+            open: shares,
+            diag: open,
+            inv_diag: 1.0 / open,
+        });
     }
+    // Two obstacles' boxes may overlap.
+    rows.sort_unstable_by_key(|r| r.cell);
+    rows.dedup_by_key(|r| r.cell);
 }
 
 #[cfg(test)]

@@ -46,24 +46,79 @@ pub struct PressureSystem {
 /// each face's coefficient is its open share, so row `c` reads
 /// `diag_c·x_c − Σ open_f·x_n`.
 ///
-/// CG's products and residuals, and SOR's sweeps, use this operator. The preconditioners
-/// (the multigrid V-cycle and MIC(0)) keep the voxelised one in [`PressureSystem::diag`]: unit
-/// coefficients between the same cells, symmetric positive definite as before. A preconditioner
-/// need only approximate `A⁻¹` and be symmetric positive definite, so CG still converges to the
-/// cut system's solution; the few cells by an obstacle where the two operators differ cost it
-/// iterations, not accuracy.
+/// CG's products and residuals, SOR's sweeps and the multigrid's finest level use this
+/// operator; the multigrid's coarse levels and MIC(0) keep the voxelised one in
+/// [`PressureSystem::diag`] (unit coefficients between the same cells). A preconditioner need
+/// only approximate `A⁻¹` and be symmetric positive definite, so CG still converges to the cut
+/// system's solution; where the two operators differ it costs iterations, not accuracy.
 #[derive(Clone, Debug, Default)]
 pub struct CutOperator {
-    /// Whether the system has cut faces (the vectors below are filled).
+    /// Whether the system has cut faces.
     pub active: bool,
-    /// Sum of each fluid cell's face coefficients, ghost weights included (zero elsewhere).
-    pub diag: Vec<f32>,
-    /// `1 / diag` (zero where `diag` is zero).
-    pub inv_diag: Vec<f32>,
-    /// Open share of each `u` face ([`crate::sim::CutFaces::open_u`]).
-    pub open_u: Vec<f32>,
-    /// Open share of each `v` face.
-    pub open_v: Vec<f32>,
+    /// The rows obstacles cut: every cell of the obstacles' boxes that has an equation, in index
+    /// order. Everywhere else each face is whole and the row is the voxelised one to the bit
+    /// (open shares of 1 change no sum), so a kernel runs the voxelised stencil and then redoes
+    /// these few hundred rows.
+    pub rows: Vec<CutRow>,
+}
+
+/// One row of the [`CutOperator`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CutRow {
+    /// Its cell.
+    pub cell: u32,
+    /// The open shares of the cell's left, right, lower and upper faces
+    /// ([`crate::sim::CutFaces::open_u`], [`crate::sim::CutFaces::open_v`]).
+    pub open: [f32; 4],
+    /// Sum of the cell's face coefficients, ghost weights included.
+    pub diag: f32,
+    /// `1 / diag`.
+    pub inv_diag: f32,
+}
+
+impl CutRow {
+    /// `Σ open_f·x_n` over the four neighbours, `x` read through `x(n)` (zero outside the
+    /// fluid): the row's off-diagonal part, negated.
+    #[inline]
+    pub fn neighbour_sum_by(&self, x: impl Fn(usize) -> f32, nx: usize) -> f32 {
+        let (c, [l, r, d, u]) = (self.cell as usize, self.open);
+        l * x(c - 1) + r * x(c + 1) + d * x(c - nx) + u * x(c + nx)
+    }
+
+    /// [`Self::neighbour_sum_by`] over a slice.
+    #[inline]
+    pub fn neighbour_sum(&self, x: &[f32], nx: usize) -> f32 {
+        self.neighbour_sum_by(|n| x[n], nx)
+    }
+
+    /// `(A·x)` at the row's cell.
+    #[inline]
+    pub fn apply(&self, x: &[f32], nx: usize) -> f32 {
+        self.diag * x[self.cell as usize] - self.neighbour_sum(x, nx)
+    }
+}
+
+impl CutOperator {
+    /// The row of cell `c`, where obstacles cut it.
+    pub fn row(&self, c: usize) -> Option<&CutRow> {
+        if !self.active {
+            return None;
+        }
+        let k = self
+            .rows
+            .binary_search_by_key(&c, |r| r.cell as usize)
+            .ok()?;
+        Some(&self.rows[k])
+    }
+
+    /// The rows of the cells `lo..hi` (none while no obstacle cuts faces).
+    #[inline]
+    pub fn rows_in(&self, lo: usize, hi: usize) -> &[CutRow] {
+        let rows = if self.active { &self.rows[..] } else { &[] };
+        let from = rows.partition_point(|r| (r.cell as usize) < lo);
+        let to = rows.partition_point(|r| (r.cell as usize) < hi);
+        &rows[from..to.max(from)]
+    }
 }
 
 impl PressureSystem {
@@ -74,23 +129,14 @@ impl PressureSystem {
         x[c - 1] + x[c + 1] + x[c - self.nx] + x[c + self.nx]
     }
 
-    /// `(A·x)_c`.
+    /// `(A·x)_c`, the cut row where obstacles cut faces (found by a search: the kernels walk
+    /// [`CutOperator::rows`] instead).
     #[inline]
     pub fn apply(&self, x: &[f32], c: usize) -> f32 {
-        if self.cut.active {
-            return self.cut.diag[c] * x[c] - self.cut_neighbour_sum(x, c);
+        if let Some(row) = self.cut.row(c) {
+            return row.apply(x, self.nx);
         }
         self.diag[c] * x[c] - self.neighbour_sum(x, c)
-    }
-
-    /// [`Self::neighbour_sum`] with each neighbour weighted by the open share of the face to it.
-    #[inline]
-    pub fn cut_neighbour_sum(&self, x: &[f32], c: usize) -> f32 {
-        let (k, nx) = (&self.cut, self.nx);
-        k.open_u[c] * x[c - 1]
-            + k.open_u[c + 1] * x[c + 1]
-            + k.open_v[c] * x[c - nx]
-            + k.open_v[c + nx] * x[c + nx]
     }
 
     /// Largest `|b − A·x|` over the fluid cells.
@@ -198,6 +244,8 @@ pub fn project(
     system.cut.active = grid.cut.active();
     if system.cut.active {
         assembly::assemble_cut_rows(system, fields, &grid.cut, sub_cell, pressure);
+    } else {
+        system.cut.rows.clear();
     }
     // The colour lists serve only SOR's red-black sweeps.
     if params.solver == PressureSolver::Sor {
@@ -258,7 +306,7 @@ pub fn project(
     // The divergence error left behind, in 1/s: per run of fluid cells on `exec` (the largest
     // error and the sum of squares, the sums added in run order).
     let (max, sum2) = if measure {
-        let (grid, diag) = (&*grid, &system.diag[..]);
+        let (grid, diag, rows) = (&*grid, &system.diag[..], &system.cut.rows[..]);
         let cells = &grid.fluid_cells[..];
         let bounds = chunk_bounds(cells.len());
         let mut parts = [(0.0f32, 0.0f64); CHUNKS];
@@ -267,7 +315,7 @@ pub fn project(
             .zip(bounds.windows(2))
             .map(|(part, w)| {
                 let run = &cells[w[0]..w[1]];
-                Box::new(move || *part = divergence_error(grid, diag, run, drift)) as Job
+                Box::new(move || *part = divergence_error(grid, diag, run, rows, drift)) as Job
             })
             .collect();
         if cells.len() >= split_from(exec, usize::MAX, ASSEMBLY_PARALLEL_FLUID) {
@@ -359,16 +407,37 @@ fn assemble_in_pieces(
 
 /// The largest divergence error left at the fluid cells `cells` that have an equation, in 1/s,
 /// and the sum of their squares.
-fn divergence_error(grid: &MacGrid, diag: &[f32], cells: &[u32], drift: f32) -> (f32, f64) {
+/// The largest divergence error over `cells` and the sum of its squares, in 1/s; `rows` are
+/// the cut rows in index order (the cut divergence is needed only there).
+fn divergence_error(
+    grid: &MacGrid,
+    diag: &[f32],
+    cells: &[u32],
+    rows: &[CutRow],
+    drift: f32,
+) -> (f32, f64) {
     let (mut max, mut sum2) = (0.0f32, 0.0f64);
-    for &c in cells {
-        let c = c as usize;
-        if diag[c] == 0.0 {
-            continue;
-        }
-        let err = (grid.divergence(c) - drift_target(grid, c, drift)).abs() * grid.inv_cell_size;
+    let mut add = |c: usize, divergence: f32| {
+        let err = (divergence - drift_target(grid, c, drift)).abs() * grid.inv_cell_size;
         max = max.max(err);
         sum2 += (err as f64).powi(2);
+    };
+    let equations = cells
+        .iter()
+        .map(|&c| c as usize)
+        .filter(|&c| diag[c] != 0.0);
+    if rows.is_empty() {
+        equations.for_each(|c| add(c, grid.whole_face_divergence(c)));
+    } else {
+        let mut rows = rows.iter().peekable();
+        for c in equations {
+            while rows.next_if(|r| (r.cell as usize) < c).is_some() {}
+            if rows.peek().is_some_and(|r| r.cell as usize == c) {
+                add(c, grid.cut.divergence(&grid.u, &grid.v, grid.nx, c));
+            } else {
+                add(c, grid.whole_face_divergence(c));
+            }
+        }
     }
     (max, sum2)
 }

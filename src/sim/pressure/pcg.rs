@@ -135,8 +135,9 @@ pub struct PcgBuffers {
     aux: Vec<f32>,
     search: Vec<f32>,
     multigrid: Multigrid,
-    /// Where obstacles cut faces: `√(voxelised diagonal / cut diagonal)` per fluid cell (zero
-    /// elsewhere), and the residual scaled by it ([`CutScaling`]).
+    /// Where obstacles cut faces and MIC(0) preconditions: `√(voxelised diagonal / cut
+    /// diagonal)` per fluid cell (zero elsewhere), and the residual scaled by it
+    /// ([`CutScaling`]).
     scale: Vec<f32>,
     scaled: Vec<f32>,
 }
@@ -190,13 +191,12 @@ pub fn solve_pcg(
     // run's range around its pieces, in the same jobs. With the multigrid
     // preconditioner, `z` is written whole by the first V-cycle and `s` copied whole from it
     // before either is read, and MIC(0)'s factor is not used: clearing those three (a megabyte
-    // a projection at res 200, mostly out of cache) would be wasted. Where obstacles cut faces
-    // `z` is written only over the fluid, so it is cleared.
+    // a projection at res 200, mostly out of cache) would be wasted.
     let mic = preconditioner == Preconditioner::Mic0;
     for (v, clear) in [
         (&mut buffers.residual, false),
         (&mut buffers.precon, mic),
-        (&mut buffers.aux, mic || system.cut.active),
+        (&mut buffers.aux, mic),
         (&mut buffers.search, mic),
     ] {
         if clear || v.len() != n {
@@ -230,8 +230,10 @@ pub fn solve_pcg(
         scale,
         scaled,
     } = buffers;
-    let cut = system.cut.active;
-    if cut {
+    // Where obstacles cut faces the V-cycle's finest level is the cut operator; MIC(0)'s factor
+    // is the voxelised one's, scaled to it.
+    let scaled_mic = system.cut.active && mic;
+    if scaled_mic {
         CutScaling::build(system, fluid_cells, scale, scaled);
     }
 
@@ -259,30 +261,19 @@ pub fn solve_pcg(
     let scale = &*scale;
     let mut precondition =
         |r: &mut Vec<f32>, aux: &mut [f32], multigrid: &mut Multigrid| match preconditioner {
-            _ if cut => {
+            Preconditioner::Mic0 if scaled_mic => {
                 // M⁻¹ = S⁻¹·M_voxel⁻¹·S⁻¹ ([`CutScaling`]), the result in `aux`; the
                 // products run over the fluid's pieces (both are zero outside them).
                 let r = &*r;
                 chunks.map_pieces(exec, scaled, false, (), |y, lo, _| {
                     scale_body(y, &r[lo..], &scale[lo..]);
                 });
-                match preconditioner {
-                    Preconditioner::Mic0 => {
-                        apply_preconditioner(system, fluid_cells, precon, scaled, aux);
-                        chunks.map_pieces(exec, aux, false, (), |z, lo, _| {
-                            for (z, g) in z.iter_mut().zip(&scale[lo..]) {
-                                *z *= g;
-                            }
-                        });
+                apply_preconditioner(system, fluid_cells, precon, scaled, aux);
+                chunks.map_pieces(exec, aux, false, (), |z, lo, _| {
+                    for (z, g) in z.iter_mut().zip(&scale[lo..]) {
+                        *z *= g;
                     }
-                    Preconditioner::Multigrid => {
-                        multigrid.apply_in_place(scaled, exec);
-                        let solution = multigrid.solution();
-                        chunks.map_pieces(exec, aux, false, (), |z, lo, _| {
-                            scale_body(z, &solution[lo..], &scale[lo..]);
-                        });
-                    }
-                }
+                });
                 chunks.dot(exec, aux, r)
             }
             Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, aux),
@@ -293,7 +284,7 @@ pub fn solve_pcg(
         };
     let mut sigma = precondition(r, z, multigrid);
     // Both are zero outside the fluid.
-    chunks.copy(exec, s, z_of(preconditioner, cut, z, multigrid));
+    chunks.copy(exec, s, z_of(preconditioner, z, multigrid));
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
@@ -336,7 +327,7 @@ pub fn solve_pcg(
         }
         let sigma_new = precondition(r, z, multigrid);
         let beta = (sigma_new / sigma) as f32;
-        let z = z_of(preconditioner, cut, z, multigrid);
+        let z = z_of(preconditioner, z, multigrid);
         chunks.map_pieces(exec, s, false, (), |s, lo, _| {
             step_search(s, &z[lo..], beta)
         });
@@ -348,28 +339,24 @@ pub fn solve_pcg(
     }
 }
 
-/// Where [`solve_pcg`]'s preconditioner leaves `M⁻¹·r`: in `aux` (MIC(0), or any with cut
-/// faces) or in the multigrid.
-fn z_of<'a>(
-    preconditioner: Preconditioner,
-    cut: bool,
-    aux: &'a [f32],
-    multigrid: &'a Multigrid,
-) -> &'a [f32] {
+/// Where [`solve_pcg`]'s preconditioner leaves `M⁻¹·r`: in `aux` (MIC(0)) or in the
+/// multigrid.
+fn z_of<'a>(preconditioner: Preconditioner, aux: &'a [f32], multigrid: &'a Multigrid) -> &'a [f32] {
     match preconditioner {
-        _ if cut => aux,
         Preconditioner::Mic0 => aux,
         Preconditioner::Multigrid => multigrid.solution(),
     }
 }
 
-/// The preconditioner where obstacles cut faces: the voxelised one (`M_voxel`, built from
+/// MIC(0) where obstacles cut faces: the voxelised factor (`M_voxel`, built from
 /// [`PressureSystem::diag`]), scaled on both sides by `S⁻¹`, `S = √(D_cut / D_voxel)`.
 ///
 /// A cell the obstacle's rim cuts deep has all its faces' coefficients small, so its row of
 /// the cut operator is about its voxelised row times a small factor; `S·A_voxel·S` matches
 /// that, and `S⁻¹·M_voxel·S⁻¹` is still symmetric positive definite. Unscaled, CG needed about
-/// twice the iterations with a disk swept through the tank.
+/// twice the iterations with a disk swept through the tank. (The multigrid preconditioned this
+/// way too until its finest level learned the cut rows: 9.4 CG iterations a step against 6.9
+/// voxelised, tank at res 200.)
 struct CutScaling;
 
 impl CutScaling {
@@ -386,12 +373,15 @@ impl CutScaling {
             v.clear();
             v.resize(n, 0.0);
         }
+        // 1 where the rows agree (`√(d/d)` is exactly 1).
         for &c in fluid_cells {
-            let c = c as usize;
-            let cut = system.cut.diag[c];
-            if cut > 0.0 {
-                scale[c] = (system.diag[c] / cut).sqrt();
+            if system.diag[c as usize] > 0.0 {
+                scale[c as usize] = 1.0;
             }
+        }
+        for row in &system.cut.rows {
+            let c = row.cell as usize;
+            scale[c] = (system.diag[c] / row.diag).sqrt();
         }
     }
 }
@@ -408,18 +398,13 @@ fn residual_dense_body(system: &PressureSystem, p: &[f32], r: &mut [f32], lo: us
     let (diag, b, centre) = (&system.diag[lo..hi], &system.rhs[lo..hi], &p[lo..hi]);
     let (left, right) = (&p[lo - 1..hi - 1], &p[lo + 1..hi + 1]);
     let (down, up) = (&p[lo - nx..hi - nx], &p[lo + nx..hi + nx]);
-    if system.cut.active {
-        let (cut_diag, w) = (&system.cut.diag[lo..hi], open_shares(system, lo, hi));
-        for k in 0..n {
-            let off = w.0[k] * left[k] + w.1[k] * right[k] + w.2[k] * down[k] + w.3[k] * up[k];
-            let q = b[k] - (cut_diag[k] * centre[k] - off);
-            r[k] = if diag[k] != 0.0 { q } else { 0.0 };
-        }
-        return max_abs_body(r);
-    }
     for k in 0..n {
         let q = b[k] - (diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]));
         r[k] = if diag[k] != 0.0 { q } else { 0.0 };
+    }
+    for row in system.cut.rows_in(lo, hi) {
+        let c = row.cell as usize;
+        r[c - lo] = system.rhs[c] - row.apply(p, nx);
     }
     max_abs_body(r)
 }
@@ -443,33 +428,14 @@ fn apply_dense_body(
     let (diag, centre) = (&system.diag[lo..hi], &s[lo..hi]);
     let (left, right) = (&s[lo - 1..hi - 1], &s[lo + 1..hi + 1]);
     let (down, up) = (&s[lo - nx..hi - nx], &s[lo + nx..hi + nx]);
-    if system.cut.active {
-        let (cut_diag, w) = (&system.cut.diag[lo..hi], open_shares(system, lo, hi));
-        for k in 0..n {
-            let off = w.0[k] * left[k] + w.1[k] * right[k] + w.2[k] * down[k] + w.3[k] * up[k];
-            let q = cut_diag[k] * centre[k] - off;
-            z[k] = if diag[k] != 0.0 { q } else { 0.0 };
-        }
-        return dot_lanes_body(centre, z, lanes);
-    }
     for k in 0..n {
         let q = diag[k] * centre[k] - (left[k] + right[k] + down[k] + up[k]);
         z[k] = if diag[k] != 0.0 { q } else { 0.0 };
     }
+    for row in system.cut.rows_in(lo, hi) {
+        z[row.cell as usize - lo] = row.apply(s, nx);
+    }
     dot_lanes_body(centre, z, lanes)
-}
-
-/// The open shares of the left, right, lower and upper faces of the cells `lo..hi`, where
-/// obstacles cut faces ([`super::CutOperator`]).
-#[inline(always)]
-fn open_shares(system: &PressureSystem, lo: usize, hi: usize) -> (&[f32], &[f32], &[f32], &[f32]) {
-    let (k, nx) = (&system.cut, system.nx);
-    (
-        &k.open_u[lo..hi],
-        &k.open_u[lo + 1..hi + 1],
-        &k.open_v[lo..hi],
-        &k.open_v[lo + nx..hi + nx],
-    )
 }
 
 #[cfg(test)]

@@ -17,11 +17,22 @@ use super::PressureSystem;
 fn sweep(system: &PressureSystem, pressure: &mut [f32], cells: &[u32], omega: f32) {
     let nx = system.nx;
     if system.cut.active {
-        // Where obstacles cut faces, each neighbour counts by its face's open share.
+        // Where obstacles cut faces, each neighbour of a cut row counts by its face's open
+        // share; the rows are in index order, as the cells are.
+        let mut rows = system.cut.rows.iter().peekable();
         for &c in cells {
+            while rows.next_if(|r| r.cell < c).is_some() {}
             let c = c as usize;
-            let sum = system.cut_neighbour_sum(pressure, c);
-            let gs = (system.rhs[c] + sum) * system.cut.inv_diag[c];
+            let (sum, inv) = match rows.peek() {
+                Some(row) if row.cell as usize == c => {
+                    (row.neighbour_sum(pressure, nx), row.inv_diag)
+                }
+                _ => (
+                    pressure[c - 1] + pressure[c + 1] + pressure[c - nx] + pressure[c + nx],
+                    system.inv_diag[c],
+                ),
+            };
+            let gs = (system.rhs[c] + sum) * inv;
             pressure[c] += omega * (gs - pressure[c]);
         }
         return;

@@ -14,6 +14,15 @@ use crate::sim::parallel::{Executor, Job, split_at_bounds, split_from};
 use crate::sim::pressure::PressureSystem;
 
 impl Level {
+    /// The rows that obstacles cut, from the system's cut operator (none while no obstacle cuts
+    /// faces): the finest level's [`Level::cut`].
+    fn take_cut_rows(&mut self, system: &PressureSystem) {
+        self.cut.clear();
+        if system.cut.active {
+            self.cut.extend_from_slice(&system.cut.rows);
+        }
+    }
+
     fn resize(&mut self, nx: usize, ny: usize) {
         self.nx = nx;
         self.ny = ny;
@@ -427,6 +436,7 @@ impl Multigrid {
             self.levels.push(Level::default());
         }
         self.levels[0].build_fine(system, cell_type, fluid_cells, ny, &mut self.lists, exec);
+        self.levels[0].take_cut_rows(system);
         let parallel_from = split_from(exec, usize::MAX, BUILD_PARALLEL_FLUID);
         let mut used = 1;
         loop {

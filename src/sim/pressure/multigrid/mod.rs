@@ -25,6 +25,11 @@
 //!   fine row from its two coarse rows (`transfers.rs`: dense rows, with the few stencils that
 //!   bend at solids added after). Only levels big enough to pay
 //!   for the hand-off run on the executor (on the solve's team, the finest at res 200).
+//! - **Cut faces.** Where obstacles cut faces (Batty et al. 2007), the finest level is the cut
+//!   operator: its few rows in the obstacles' boxes carry their faces' open shares, and the
+//!   half-sweeps and the residual redo those cells after the dense stencil. The coarse levels
+//!   stay voxelised (the vote of the finest cell kinds); the cycle is still symmetric, because
+//!   the cut operator is.
 //! - **Built every projection** (`build.rs`): the finest level is the system itself; coarser ones
 //!   come from the children's votes. The passes over the big levels (the finest level's stencil
 //!   and fluid list, the votes and the bent stencils) run in bands on the executor and join
@@ -35,6 +40,7 @@ mod smooth;
 mod transfers;
 
 use crate::sim::parallel::Executor;
+use crate::sim::pressure::CutRow;
 use smooth::{clear_x, residual, sweep_pair};
 use transfers::{prolong, restrict};
 
@@ -83,6 +89,10 @@ struct Level {
     bends: Vec<transfers::Bend>,
     /// Rows of partial sums for the restriction into this level, one per band of rows.
     sums: Vec<f32>,
+    /// The rows that obstacles cut, in index order (the finest level only; none while no
+    /// obstacle cuts faces): the half-sweeps and the residual run the dense stencil and then
+    /// redo these cells with their open shares, so the finest level smooths the cut operator.
+    cut: Vec<CutRow>,
 }
 
 /// The level hierarchy, rebuilt every projection and reused between them.
@@ -180,7 +190,7 @@ impl Multigrid {
 #[cfg(test)]
 pub(in crate::sim::pressure) mod tests_support {
     use crate::sim::CellType;
-    use crate::sim::pressure::PressureSystem;
+    use crate::sim::pressure::{CutRow, PressureSystem};
 
     /// The cells with an equation, in index order.
     pub(in crate::sim::pressure) fn fluid_of(system: &PressureSystem) -> Vec<u32> {
@@ -231,6 +241,51 @@ pub(in crate::sim::pressure) mod tests_support {
         (system, types)
     }
 
+    /// Gives the faces of the cells in columns `i0..i1` and rows `j0..j1` open shares between
+    /// 0.05 and 1, as an obstacle would, and fills `system`'s cut operator to match: its
+    /// diagonal the open shares of the faces to cells that are not solid, its rows those with a
+    /// face cut.
+    pub(in crate::sim::pressure) fn cut_faces_of(
+        system: &mut PressureSystem,
+        types: &[CellType],
+        (i0, i1): (usize, usize),
+        (j0, j1): (usize, usize),
+    ) {
+        let (nx, n) = (system.nx, system.diag.len());
+        let (mut open_u, mut open_v) = (vec![1.0; n], vec![1.0; n]);
+        for j in j0..j1 {
+            for i in i0..i1 {
+                let c = i + j * nx;
+                open_u[c] = 0.05 + (c * 37 % 19) as f32 / 20.0;
+                open_v[c] = 0.05 + (c * 53 % 19) as f32 / 20.0;
+            }
+        }
+        let op = &mut system.cut;
+        op.active = true;
+        op.rows.clear();
+        for c in (0..n).filter(|&c| system.diag[c] > 0.0) {
+            let open = [open_u[c], open_u[c + 1], open_v[c], open_v[c + nx]];
+            if open == [1.0; 4] {
+                continue;
+            }
+            let to = [c - 1, c + 1, c - nx, c + nx];
+            let weight = |k: usize| {
+                if types[to[k]] == CellType::Solid {
+                    0.0
+                } else {
+                    open[k]
+                }
+            };
+            let diag: f32 = (0..4).map(weight).sum();
+            op.rows.push(CutRow {
+                cell: c as u32,
+                open,
+                diag,
+                inv_diag: 1.0 / diag,
+            });
+        }
+    }
+
     /// A `w × h` block of fluid with air above, in a grid with a solid ring.
     pub(in crate::sim::pressure) fn pool(
         nx: usize,
@@ -271,18 +326,72 @@ pub(in crate::sim::pressure) mod tests_support {
 
 #[cfg(test)]
 mod tests {
-    use super::tests_support::{fluid_of, pool};
+    use super::tests_support::{cut_faces_of, fluid_of, pool};
     use super::*;
     use crate::sim::CellType;
     use crate::sim::parallel::{ScopedThreads, Serial};
+    use crate::sim::pressure::PressureSystem;
     use crate::sim::team::Team;
 
     #[test]
     fn v_cycle_is_symmetric_so_cg_may_use_it() {
         let (nx, ny) = (75, 59);
         let (system, types) = pool(nx, ny, 40);
+        assert_symmetric_positive(&system, &types);
+    }
+
+    #[test]
+    fn v_cycle_with_cut_faces_is_symmetric_and_reads_the_open_shares() {
+        let (nx, ny) = (75, 59);
+        let (voxel, types) = pool(nx, ny, 40);
+        let mut system = voxel.clone();
+        cut_faces_of(&mut system, &types, (20, 41), (10, 31));
+        assert!(
+            system.cut.rows.len() > 400,
+            "{} cut rows",
+            system.cut.rows.len()
+        );
+        assert_symmetric_positive(&system, &types);
+        // The finest level smooths the cut operator, not the voxelised one.
+        let b: Vec<f32> = (0..nx * ny)
+            .map(|c| {
+                if voxel.diag[c] > 0.0 {
+                    (c % 5) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let cycle = |system: &PressureSystem| {
+            let mut mg = Multigrid::default();
+            mg.build(system, &types, &fluid_of(system), ny);
+            let mut x = vec![0.0; nx * ny];
+            mg.apply(&b, &mut x, &Serial);
+            x
+        };
+        let (cut, plain) = (cycle(&system), cycle(&voxel));
+        let c = system.cut.rows[200].cell as usize;
+        assert!(
+            (cut[c] - plain[c]).abs() > 1e-3 * plain[c].abs(),
+            "{} {}",
+            cut[c],
+            plain[c]
+        );
+        // Far from the cut faces the two cycles agree closely (they share the coarse levels).
+        let far = 60 + 35 * nx;
+        assert!(
+            (cut[far] - plain[far]).abs() < 0.05 * plain[far].abs(),
+            "{} {}",
+            cut[far],
+            plain[far]
+        );
+    }
+
+    /// `M⁻¹` of a V-cycle built for `system` is symmetric and positive on random vectors.
+    fn assert_symmetric_positive(system: &PressureSystem, types: &[CellType]) {
+        let (nx, ny) = (system.nx, types.len() / system.nx);
         let mut mg = Multigrid::default();
-        mg.build(&system, &types, &fluid_of(&system), ny);
+        mg.build(system, types, &fluid_of(system), ny);
         assert!(mg.depth() >= 3, "only {} levels", mg.depth());
         let vec_of = |seed: usize| -> Vec<f32> {
             (0..nx * ny)
@@ -361,38 +470,43 @@ mod tests {
     #[test]
     fn a_v_cycle_is_the_same_bits_on_every_executor() {
         let (nx, ny) = (260, 200);
-        let (system, types) = super::tests_support::obstructed_pool(nx, ny, &[]);
+        let (voxel, types) = super::tests_support::obstructed_pool(nx, ny, &[]);
+        // And with faces cut across the bands' first and last rows.
+        let mut cut = voxel.clone();
+        cut_faces_of(&mut cut, &types, (1, nx - 1), (5, 150));
         let b: Vec<f32> = (0..nx * ny)
             .map(|c| {
-                if system.diag[c] > 0.0 {
+                if voxel.diag[c] > 0.0 {
                     (c % 7) as f32
                 } else {
                     0.0
                 }
             })
             .collect();
-        let cycle = |exec: &dyn Fn(&mut Multigrid, &mut Vec<f32>)| {
-            let mut mg = Multigrid::default();
-            mg.build(&system, &types, &fluid_of(&system), ny);
-            assert!(mg.depth() >= 4, "{} levels", mg.depth());
-            // The finest level is cut into bands on a fine-grained executor.
-            assert!(mg.levels[0].span_cells >= smooth::FINE_GRAINED_SPAN);
-            let mut x = vec![0.0; nx * ny];
-            exec(&mut mg, &mut x);
-            x.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
-        };
-        let serial = cycle(&|mg, x| mg.apply(&b, x, &Serial));
-        assert!(serial.iter().any(|&v| v != 0), "the cycle did nothing");
-        let (two, three) = (Team::new(2), Team::new(3));
-        for (name, bits) in [
-            (
-                "scoped threads",
-                cycle(&|mg, x| mg.apply(&b, x, &ScopedThreads)),
-            ),
-            ("a team of two", cycle(&|mg, x| mg.apply(&b, x, &two))),
-            ("a team of three", cycle(&|mg, x| mg.apply(&b, x, &three))),
-        ] {
-            assert!(bits == serial, "{name} differs from one thread");
+        for (label, system) in [("voxelised", &voxel), ("cut", &cut)] {
+            let cycle = |exec: &dyn Fn(&mut Multigrid, &mut Vec<f32>)| {
+                let mut mg = Multigrid::default();
+                mg.build(system, &types, &fluid_of(system), ny);
+                assert!(mg.depth() >= 4, "{} levels", mg.depth());
+                // The finest level is cut into bands on a fine-grained executor.
+                assert!(mg.levels[0].span_cells >= smooth::FINE_GRAINED_SPAN);
+                let mut x = vec![0.0; nx * ny];
+                exec(&mut mg, &mut x);
+                x.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
+            };
+            let serial = cycle(&|mg, x| mg.apply(&b, x, &Serial));
+            assert!(serial.iter().any(|&v| v != 0), "the cycle did nothing");
+            let (two, three) = (Team::new(2), Team::new(3));
+            for (name, bits) in [
+                (
+                    "scoped threads",
+                    cycle(&|mg, x| mg.apply(&b, x, &ScopedThreads)),
+                ),
+                ("a team of two", cycle(&|mg, x| mg.apply(&b, x, &two))),
+                ("a team of three", cycle(&|mg, x| mg.apply(&b, x, &three))),
+            ] {
+                assert!(bits == serial, "{label}: {name} differs from one thread");
+            }
         }
     }
 }

@@ -24,6 +24,7 @@
 
 use super::{Level, PIECES};
 use crate::sim::parallel::{Executor, Job, SharedMut, split_from};
+use crate::sim::pressure::CutRow;
 
 /// Span cells (summed over a level's rows) before a kernel is cut into row bands for a task
 /// pool: below this a dense pass takes a few tens of microseconds, less than handing it out.
@@ -170,6 +171,7 @@ struct HalfSweep<'a> {
     b: &'a [f32],
     inv: &'a [f32],
     spans: &'a [[u32; 2]],
+    cut: &'a [CutRow],
     nx: usize,
     fast: bool,
     _x: std::marker::PhantomData<&'a mut [f32]>,
@@ -186,6 +188,7 @@ impl<'a> HalfSweep<'a> {
             b: &level.b,
             inv: &level.inv_diag,
             spans: &level.spans,
+            cut: &level.cut,
             nx,
             fast: kernels.avx2,
             _x: std::marker::PhantomData,
@@ -199,6 +202,7 @@ impl<'a> HalfSweep<'a> {
     /// No other thread may access row `j`'s cells of this colour, or write its neighbours'
     /// cells of the other colour, during the call; where `shared` is false, no other thread
     /// may access row `j` at all.
+    #[inline(always)]
     unsafe fn row(&self, j: usize, red: bool, shared: bool) {
         let nx = self.nx;
         let [lo, hi] = self.spans[j].map(|v| v as usize);
@@ -222,12 +226,38 @@ impl<'a> HalfSweep<'a> {
                 offset: (lo + j + want) % 2,
                 whole: !shared,
             };
-            #[cfg(target_arch = "x86_64")]
-            if self.fast {
-                row.sweep_avx2();
-                return;
+            match () {
+                #[cfg(target_arch = "x86_64")]
+                () if self.fast => row.sweep_avx2(),
+                () => row.sweep_from(row.first),
             }
-            row.sweep_from(row.first);
+            if !self.cut.is_empty() {
+                self.redo_cut(j, want);
+            }
+        }
+    }
+
+    /// Updates row `j`'s cut cells ([`Level::cut`]) of colour `want` again, with their open
+    /// shares: after the dense pass, which gave them the voxelised update.
+    ///
+    /// # Safety
+    /// As [`HalfSweep::row`].
+    #[inline(never)]
+    unsafe fn redo_cut(&self, j: usize, want: usize) {
+        let (nx, x) = (self.nx, self.x.ptr());
+        let from = self.cut.partition_point(|r| (r.cell as usize) < j * nx);
+        let row = self.cut[from..]
+            .iter()
+            .take_while(|r| (r.cell as usize) < (j + 1) * nx);
+        for r in row.filter(|r| (r.cell as usize % nx + j) % 2 == want) {
+            let c = r.cell as usize;
+            // SAFETY: a cut cell and its neighbours are fluid cells of the level or its ring,
+            // inside the vectors; the caller's contract covers the other threads (this cell is
+            // of the row's colour, its neighbours of the other).
+            unsafe {
+                let sum = self.b[c] + r.neighbour_sum_by(|n| x.add(n).read(), nx);
+                x.add(c).write(sum * r.inv_diag);
+            }
         }
     }
 }
@@ -343,6 +373,12 @@ fn residual_with(level: &mut Level, exec: &impl Executor, kernels: Kernels) {
             }
         }
     });
+    // The rows obstacles cut, again with their open shares (a few hundred cells).
+    let (x, b) = (&level.x, &level.b);
+    for row in &level.cut {
+        let c = row.cell as usize;
+        level.r[c] = b[c] - (row.diag * x[c] - row.neighbour_sum(x, nx));
+    }
 }
 
 /// One row of a half-sweep: cells `first..end`, of which those at an even distance from
