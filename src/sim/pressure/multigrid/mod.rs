@@ -353,15 +353,7 @@ mod tests {
         );
         assert_symmetric_positive(&system, &types);
         // The finest level smooths the cut operator, not the voxelised one.
-        let b: Vec<f32> = (0..nx * ny)
-            .map(|c| {
-                if voxel.diag[c] > 0.0 {
-                    (c % 5) as f32
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let b = pattern(&voxel, 5);
         let cycle = |system: &PressureSystem| {
             let mut mg = Multigrid::default();
             mg.build(system, &types, &fluid_of(system), ny);
@@ -385,6 +377,19 @@ mod tests {
             cut[far],
             plain[far]
         );
+    }
+
+    /// `c mod k` at each cell of `system` with an equation, zero elsewhere: a right-hand side.
+    fn pattern(system: &PressureSystem, k: usize) -> Vec<f32> {
+        (0..system.diag.len())
+            .map(|c| {
+                if system.diag[c] > 0.0 {
+                    (c % k) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect()
     }
 
     /// `M⁻¹` of a V-cycle built for `system` is symmetric and positive on random vectors.
@@ -474,15 +479,7 @@ mod tests {
         // And with faces cut across the bands' first and last rows.
         let mut cut = voxel.clone();
         cut_faces_of(&mut cut, &types, (1, nx - 1), (5, 150));
-        let b: Vec<f32> = (0..nx * ny)
-            .map(|c| {
-                if voxel.diag[c] > 0.0 {
-                    (c % 7) as f32
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let b = pattern(&voxel, 7);
         for (label, system) in [("voxelised", &voxel), ("cut", &cut)] {
             let cycle = |exec: &dyn Fn(&mut Multigrid, &mut Vec<f32>)| {
                 let mut mg = Multigrid::default();
