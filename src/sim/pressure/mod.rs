@@ -46,11 +46,12 @@ pub struct PressureSystem {
 /// each face's coefficient is its open share, so row `c` reads
 /// `diag_c·x_c − Σ open_f·x_n`.
 ///
-/// CG's products and residuals, SOR's sweeps and the multigrid's finest level use this
-/// operator; the multigrid's coarse levels and MIC(0) keep the voxelised one in
+/// CG's products and residuals, SOR's sweeps, MIC(0)'s factor and the multigrid's finest level
+/// use this operator; the multigrid's coarse levels keep the voxelised one in
 /// [`PressureSystem::diag`] (unit coefficients between the same cells). A preconditioner need
-/// only approximate `A⁻¹` and be symmetric positive definite, so CG still converges to the cut
-/// system's solution; where the two operators differ it costs iterations, not accuracy.
+/// only approximate `A⁻¹` and be symmetric positive definite, so CG converges to the cut
+/// system's solution either way; where the two operators differ it costs iterations, not
+/// accuracy.
 #[derive(Clone, Debug, Default)]
 pub struct CutOperator {
     /// Whether the system has cut faces.

@@ -26,7 +26,7 @@ use crate::sim::lanes::{larger, max_in_lanes};
 use crate::sim::parallel::{CHUNKS, Executor, Job, split_at_bounds, split_from};
 use crate::sim::{CellType, Preconditioner};
 use chunks::CellChunks;
-use mic::{apply_preconditioner, build_preconditioner};
+use mic::{FaceShares, apply_preconditioner, build_preconditioner};
 
 /// Fluid cells below which the vector loops stay on the calling thread (handing eight short
 /// loops to the pool would cost more than they take).
@@ -88,14 +88,6 @@ fn step_solution_body(p: &mut [f32], r: &mut [f32], s: &[f32], z: &[f32], alpha:
     lanes.into_iter().fold(0.0, larger)
 }
 
-/// `y ← x·g`, element by element over `y`.
-#[inline(always)]
-fn scale_body(y: &mut [f32], x: &[f32], g: &[f32]) {
-    for ((y, x), g) in y.iter_mut().zip(x).zip(g) {
-        *y = x * g;
-    }
-}
-
 /// `s ← z + β·s`.
 #[inline(always)]
 fn step_search_body(s: &mut [f32], z: &[f32], beta: f32) {
@@ -135,11 +127,8 @@ pub struct PcgBuffers {
     aux: Vec<f32>,
     search: Vec<f32>,
     multigrid: Multigrid,
-    /// Where obstacles cut faces and MIC(0) preconditions: `√(voxelised diagonal / cut
-    /// diagonal)` per fluid cell (zero elsewhere), and the residual scaled by it
-    /// ([`CutScaling`]).
-    scale: Vec<f32>,
-    scaled: Vec<f32>,
+    /// MIC(0)'s view of the cut operator, where obstacles cut faces.
+    shares: FaceShares,
 }
 
 /// What the solve aims for.
@@ -227,15 +216,8 @@ pub fn solve_pcg(
         aux: z,
         search: s,
         multigrid,
-        scale,
-        scaled,
+        shares,
     } = buffers;
-    // Where obstacles cut faces the V-cycle's finest level is the cut operator; MIC(0)'s factor
-    // is the voxelised one's, scaled to it.
-    let scaled_mic = system.cut.active && mic;
-    if scaled_mic {
-        CutScaling::build(system, fluid_cells, scale, scaled);
-    }
 
     // r ← b − A·p, fused with max|r|.
     let p = &*pressure;
@@ -250,7 +232,11 @@ pub fn solve_pcg(
         };
     }
     match preconditioner {
-        Preconditioner::Mic0 => build_preconditioner(system, fluid_cells, precon),
+        Preconditioner::Mic0 => {
+            // Where obstacles cut faces, both preconditioners are built on the cut operator.
+            shares.fill(system);
+            build_preconditioner(system, shares, fluid_cells, precon)
+        }
         Preconditioner::Multigrid => {
             multigrid.build_on(system, shape.cell_type, fluid_cells, shape.ny, exec)
         }
@@ -258,25 +244,12 @@ pub fn solve_pcg(
     let precon = &*precon;
     // z ← M⁻¹·r, returning z·r. MIC(0) writes `z` into `aux`; the V-cycle leaves it in the
     // multigrid's finest level, read from there (`M⁻¹·r` is not copied out, nor `r` in).
-    let scale = &*scale;
-    let mut precondition =
+    let shares = &*shares;
+    let precondition =
         |r: &mut Vec<f32>, aux: &mut [f32], multigrid: &mut Multigrid| match preconditioner {
-            Preconditioner::Mic0 if scaled_mic => {
-                // M⁻¹ = S⁻¹·M_voxel⁻¹·S⁻¹ ([`CutScaling`]), the result in `aux`; the
-                // products run over the fluid's pieces (both are zero outside them).
-                let r = &*r;
-                chunks.map_pieces(exec, scaled, false, (), |y, lo, _| {
-                    scale_body(y, &r[lo..], &scale[lo..]);
-                });
-                apply_preconditioner(system, fluid_cells, precon, scaled, aux);
-                chunks.map_pieces(exec, aux, false, (), |z, lo, _| {
-                    for (z, g) in z.iter_mut().zip(&scale[lo..]) {
-                        *z *= g;
-                    }
-                });
-                chunks.dot(exec, aux, r)
+            Preconditioner::Mic0 => {
+                apply_preconditioner(system, shares, fluid_cells, precon, r, aux)
             }
-            Preconditioner::Mic0 => apply_preconditioner(system, fluid_cells, precon, r, aux),
             Preconditioner::Multigrid => {
                 multigrid.apply_in_place(r, exec);
                 chunks.dot(exec, multigrid.solution(), r)
@@ -345,44 +318,6 @@ fn z_of<'a>(preconditioner: Preconditioner, aux: &'a [f32], multigrid: &'a Multi
     match preconditioner {
         Preconditioner::Mic0 => aux,
         Preconditioner::Multigrid => multigrid.solution(),
-    }
-}
-
-/// MIC(0) where obstacles cut faces: the voxelised factor (`M_voxel`, built from
-/// [`PressureSystem::diag`]), scaled on both sides by `S⁻¹`, `S = √(D_cut / D_voxel)`.
-///
-/// A cell the obstacle's rim cuts deep has all its faces' coefficients small, so its row of
-/// the cut operator is about its voxelised row times a small factor; `S·A_voxel·S` matches
-/// that, and `S⁻¹·M_voxel·S⁻¹` is still symmetric positive definite. Unscaled, CG needed about
-/// twice the iterations with a disk swept through the tank. (The multigrid preconditioned this
-/// way too until its finest level learned the cut rows: 9.4 CG iterations a step against 6.9
-/// voxelised, tank at res 200.)
-struct CutScaling;
-
-impl CutScaling {
-    /// Fills `scale` (`S⁻¹` at each fluid cell with an equation, zero elsewhere) and sizes
-    /// `scaled`.
-    fn build(
-        system: &PressureSystem,
-        fluid_cells: &[u32],
-        scale: &mut Vec<f32>,
-        scaled: &mut Vec<f32>,
-    ) {
-        let n = system.diag.len();
-        for v in [&mut *scale, &mut *scaled] {
-            v.clear();
-            v.resize(n, 0.0);
-        }
-        // 1 where the rows agree (`√(d/d)` is exactly 1).
-        for &c in fluid_cells {
-            if system.diag[c as usize] > 0.0 {
-                scale[c as usize] = 1.0;
-            }
-        }
-        for row in &system.cut.rows {
-            let c = row.cell as usize;
-            scale[c] = (system.diag[c] / row.diag).sqrt();
-        }
     }
 }
 

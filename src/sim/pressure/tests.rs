@@ -439,28 +439,38 @@ fn a_projection_with_cut_faces_is_the_same_bits_on_a_team_as_on_one_thread() {
 }
 
 #[test]
-fn cut_faces_cost_the_multigrid_solve_no_more_iterations_than_the_staircase() {
-    // The V-cycle's finest level smooths the cut rows, so CG meets the cut operator with a
-    // preconditioner made for it. Scaled from the voxelised operator instead, it needed about a
-    // third more iterations (the tank at res 200: 9.8 a step against 7.1).
+fn cut_faces_cost_either_preconditioner_no_more_iterations_than_the_staircase() {
+    // The V-cycle's finest level smooths the cut rows and MIC(0) factors the cut operator, so
+    // CG meets the cut operator with a preconditioner made for it. Scaled from the voxelised
+    // operator instead, the multigrid needed about a third more iterations (the tank at res
+    // 200: 9.8 a step against 7.1).
     let template = pool_with_cut_disk();
-    let params = FluidParams {
-        tolerance: 1e-6,
-        max_iterations: 500,
-        drift_compensation: false,
-        ..Default::default()
-    };
-    let solve = |grid: &mut MacGrid| {
-        let mut workspace = PressureWorkspace::default();
-        project(grid, &mut workspace, &params, 1.0 / 60.0, true, &Serial).iterations
-    };
-    let cut = solve(&mut template.clone());
-    let mut blind = template.clone();
-    blind.cut = Default::default();
-    let voxel = solve(&mut blind);
-    assert!(voxel > 5, "the staircase solve took {voxel} iterations");
-    assert!(
-        cut <= voxel + 1,
-        "cut faces: {cut} iterations, the staircase {voxel}"
-    );
+    for preconditioner in [
+        crate::sim::Preconditioner::Multigrid,
+        crate::sim::Preconditioner::Mic0,
+    ] {
+        let params = FluidParams {
+            preconditioner,
+            tolerance: 1e-6,
+            max_iterations: 500,
+            drift_compensation: false,
+            ..Default::default()
+        };
+        let solve = |grid: &mut MacGrid| {
+            let mut workspace = PressureWorkspace::default();
+            project(grid, &mut workspace, &params, 1.0 / 60.0, true, &Serial).iterations
+        };
+        let cut = solve(&mut template.clone());
+        let mut blind = template.clone();
+        blind.cut = Default::default();
+        let voxel = solve(&mut blind);
+        assert!(
+            voxel > 5,
+            "{preconditioner:?}: the staircase took {voxel} iterations"
+        );
+        assert!(
+            cut <= voxel + 1,
+            "{preconditioner:?}: cut faces {cut} iterations, the staircase {voxel}"
+        );
+    }
 }
