@@ -54,10 +54,8 @@ pub struct PressureSystem {
 /// accuracy.
 #[derive(Clone, Debug, Default)]
 pub struct CutOperator {
-    /// Whether the system has cut faces.
-    pub active: bool,
     /// The rows obstacles cut: every cell of the obstacles' boxes that has an equation, in index
-    /// order. Everywhere else each face is whole and the row is the voxelised one to the bit
+    /// order (none while no obstacle cuts faces). Everywhere else each face is whole and the row is the voxelised one to the bit
     /// (open shares of 1 change no sum), so a kernel runs the voxelised stencil and then redoes
     /// these few hundred rows.
     pub rows: Vec<CutRow>,
@@ -102,9 +100,6 @@ impl CutRow {
 impl CutOperator {
     /// The row of cell `c`, where obstacles cut it.
     pub fn row(&self, c: usize) -> Option<&CutRow> {
-        if !self.active {
-            return None;
-        }
         let k = self
             .rows
             .binary_search_by_key(&c, |r| r.cell as usize)
@@ -112,13 +107,31 @@ impl CutOperator {
         Some(&self.rows[k])
     }
 
-    /// The rows of the cells `lo..hi` (none while no obstacle cuts faces).
+    /// The rows of the cells `lo..hi`.
     #[inline]
     pub fn rows_in(&self, lo: usize, hi: usize) -> &[CutRow] {
-        let rows = if self.active { &self.rows[..] } else { &[] };
+        let rows = &self.rows[..];
         let from = rows.partition_point(|r| (r.cell as usize) < lo);
         let to = rows.partition_point(|r| (r.cell as usize) < hi);
         &rows[from..to.max(from)]
+    }
+}
+
+/// The rows of a [`CutOperator`] walked beside cells visited in index order: [`RowWalk::at`]
+/// finds a cell's row in amortised constant time, where [`CutOperator::row`] searches.
+pub struct RowWalk<'a>(std::iter::Peekable<std::slice::Iter<'a, CutRow>>);
+
+impl<'a> RowWalk<'a> {
+    /// A walk over `rows` (in index order) from the start.
+    pub fn new(rows: &'a [CutRow]) -> Self {
+        Self(rows.iter().peekable())
+    }
+
+    /// The row of cell `c`, if obstacles cut it; `c` must not be below the last call's.
+    #[inline]
+    pub fn at(&mut self, c: usize) -> Option<&'a CutRow> {
+        while self.0.next_if(|r| (r.cell as usize) < c).is_some() {}
+        self.0.peek().copied().filter(|r| r.cell as usize == c)
     }
 }
 
@@ -242,8 +255,7 @@ pub fn project(
     let fields = &fields;
     let pressure = &mut grid.pressure;
     assemble_in_pieces(system, fields, cells, pressure, sub_cell, exec);
-    system.cut.active = grid.cut.active();
-    if system.cut.active {
+    if grid.cut.active() {
         assembly::assemble_cut_rows(system, fields, &grid.cut, sub_cell, pressure);
     } else {
         system.cut.rows.clear();
@@ -430,10 +442,9 @@ fn divergence_error(
     if rows.is_empty() {
         equations.for_each(|c| add(c, grid.whole_face_divergence(c)));
     } else {
-        let mut rows = rows.iter().peekable();
+        let mut rows = RowWalk::new(rows);
         for c in equations {
-            while rows.next_if(|r| (r.cell as usize) < c).is_some() {}
-            if rows.peek().is_some_and(|r| r.cell as usize == c) {
+            if rows.at(c).is_some() {
                 add(c, grid.cut.divergence(&grid.u, &grid.v, grid.nx, c));
             } else {
                 add(c, grid.whole_face_divergence(c));

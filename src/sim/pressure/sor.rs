@@ -11,23 +11,20 @@
 //! on one core (tank, resolution 100: 2.6 ms instead of 6.4 ms for 50 sweeps). It stays on one
 //! thread: a half-sweep is ~13 µs of work, less than handing it to a thread pool costs.
 
-use super::PressureSystem;
+use super::{PressureSystem, RowWalk};
 
 /// Updates the cells of one colour.
 fn sweep(system: &PressureSystem, pressure: &mut [f32], cells: &[u32], omega: f32) {
     let nx = system.nx;
-    if system.cut.active {
+    if !system.cut.rows.is_empty() {
         // Where obstacles cut faces, each neighbour of a cut row counts by its face's open
         // share; the rows are in index order, as the cells are.
-        let mut rows = system.cut.rows.iter().peekable();
+        let mut rows = RowWalk::new(&system.cut.rows);
         for &c in cells {
-            while rows.next_if(|r| r.cell < c).is_some() {}
             let c = c as usize;
-            let (sum, inv) = match rows.peek() {
-                Some(row) if row.cell as usize == c => {
-                    (row.neighbour_sum(pressure, nx), row.inv_diag)
-                }
-                _ => (
+            let (sum, inv) = match rows.at(c) {
+                Some(row) => (row.neighbour_sum(pressure, nx), row.inv_diag),
+                None => (
                     pressure[c - 1] + pressure[c + 1] + pressure[c - nx] + pressure[c + nx],
                     system.inv_diag[c],
                 ),

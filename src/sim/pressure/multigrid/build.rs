@@ -18,9 +18,7 @@ impl Level {
     /// faces): the finest level's [`Level::cut`].
     fn take_cut_rows(&mut self, system: &PressureSystem) {
         self.cut.clear();
-        if system.cut.active {
-            self.cut.extend_from_slice(&system.cut.rows);
-        }
+        self.cut.extend_from_slice(&system.cut.rows);
     }
 
     fn resize(&mut self, nx: usize, ny: usize) {

@@ -261,7 +261,6 @@ pub(in crate::sim::pressure) mod tests_support {
             }
         }
         let op = &mut system.cut;
-        op.active = true;
         op.rows.clear();
         for c in (0..n).filter(|&c| system.diag[c] > 0.0) {
             let open = [open_u[c], open_u[c + 1], open_v[c], open_v[c + nx]];

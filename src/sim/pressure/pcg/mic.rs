@@ -26,12 +26,12 @@ pub struct FaceShares {
 }
 
 impl FaceShares {
-    /// From `system`'s cut rows, or empty while no obstacle cuts faces.
+    /// From `system`'s cut rows, or empty while there are none.
     pub(super) fn fill(&mut self, system: &PressureSystem) {
         for v in [&mut self.u, &mut self.v, &mut self.diag] {
             v.clear();
         }
-        if !system.cut.active {
+        if system.cut.rows.is_empty() {
             return;
         }
         let (n, nx) = (system.diag.len(), system.nx);
