@@ -309,6 +309,41 @@ fn max_cfl_and_separation_flags_change_the_run() {
 }
 
 #[test]
+fn leaks_at_the_sub_step_cap_come_with_a_note_that_says_why() {
+    // `--max-cfl 0.1` asks the splashing tank at res 200 for dozens of sub-steps a step; at
+    // the cap of ten, jets are carried several cells past the ceiling in one, which counts as
+    // a leak, and the report says why.
+    let out = flipbox(&[
+        "run",
+        "--scene",
+        "tank",
+        "--res",
+        "200",
+        "--steps",
+        "12",
+        "--max-cfl",
+        "0.1",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+    let leaks: usize = text
+        .lines()
+        .find_map(|l| l.strip_prefix("leaks "))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .expect("a leaks line");
+    assert!(leaks > 0, "no leak to explain:\n{text}");
+    assert!(
+        text.contains("note: 12 of 12 steps ran at the cap of 10 sub-steps"),
+        "{text}"
+    );
+    // A run that keeps to its plan, or leaks nothing, gets no note.
+    let out = flipbox(&["run", "--scene", "tank", "--res", "50", "--steps", "12"]);
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+    assert!(out.status.success() && !text.contains("note:"), "{text}");
+}
+
+#[test]
 fn bad_clip_requests_exit_2_before_any_window_opens() {
     let taken = scratch("taken.gif");
     std::fs::write(&taken, b"a user's file").unwrap();

@@ -31,6 +31,12 @@ pub struct RunSummary {
     pub history: Vec<StepDiagnostics>,
     /// Wall time of the whole run.
     pub wall: Duration,
+    /// The run's cap on sub-steps a step ([`FluidSettings::max_substeps`]): a step at the cap
+    /// may carry water past a wall by more than `max_cfl` cells, which counts as a leak, and
+    /// the report says so.
+    pub max_substeps: u32,
+    /// The run's [`FluidSettings::max_cfl`], cells.
+    pub max_cfl: f32,
 }
 
 /// A headless app of the built-in `scene` at `resolution` with `fluid`, stepping 1/60 s, its
@@ -241,9 +247,12 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
             )));
         }
     }
+    let settings = app.world().resource::<FluidSettings>();
     let summary = RunSummary {
         history,
         wall: start.elapsed(),
+        max_substeps: settings.max_substeps,
+        max_cfl: settings.max_cfl,
     };
     let bad: usize = summary.history.iter().map(|d| d.non_finite).sum();
     if bad > 0 {
@@ -260,8 +269,39 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
 impl RunSummary {
     /// A few lines for the terminal.
     pub fn report(&self) -> String {
-        let Some(last) = self.history.last() else {
+        if self.history.is_empty() {
             return "no steps run".to_string();
+        }
+        let leaks: usize = self.history.iter().map(|d| d.leaks).sum();
+        let tunnelled: usize = self.history.iter().map(|d| d.tunnelled).sum();
+        let non_finite: usize = self.history.iter().map(|d| d.non_finite).sum();
+        format!(
+            "{}{}",
+            self.totals(leaks, tunnelled, non_finite),
+            self.cap_note(leaks)
+        )
+    }
+
+    /// Why leaks were counted, where the sub-step cap may explain them: the steps that ran at
+    /// the cap, in which the CFL rule no longer bounds how far water moves.
+    fn cap_note(&self, leaks: usize) -> String {
+        let (cap, max_cfl) = (self.max_substeps, self.max_cfl);
+        let capped = self.history.iter().filter(|d| d.substeps >= cap).count();
+        if leaks == 0 || capped == 0 || cap == 0 {
+            return String::new();
+        }
+        format!(
+            "\nnote: {capped} of {} steps ran at the cap of {cap} sub-steps, where water may be \
+             carried past a wall by more than max_cfl ({max_cfl}) cells, which counts as a leak; \
+             a larger --max-cfl or a shorter --dt lets the plan keep to it",
+            self.history.len()
+        )
+    }
+
+    /// The report's lines, without the note.
+    fn totals(&self, leaks: usize, tunnelled: usize, non_finite: usize) -> String {
+        let Some(last) = self.history.last() else {
+            return String::new();
         };
         let n = self.history.len() as f32;
         let mean_ms = self.history.iter().map(|d| d.step_ms).sum::<f32>() / n;
@@ -269,9 +309,6 @@ impl RunSummary {
             (a.min(d.volume_ratio), b.max(d.volume_ratio))
         });
         let div = self.history.iter().map(|d| d.div_rms).sum::<f32>() / n;
-        let leaks: usize = self.history.iter().map(|d| d.leaks).sum();
-        let tunnelled: usize = self.history.iter().map(|d| d.tunnelled).sum();
-        let non_finite: usize = self.history.iter().map(|d| d.non_finite).sum();
         format!(
             "{} steps, {:.2} s simulated in {:.2} s wall\n\
              particles {}  mean {:.3} ms/step  volume ratio {:.4}..{:.4}  mean div RMS {:.3e} 1/s\n\
