@@ -3,7 +3,7 @@
 
 mod binary;
 
-use binary::{flipbox, scratch, stderr};
+use binary::{flipbox, scratch, stderr, stdout};
 
 /// The named columns of a `flipbox run` CSV, one `Vec` per column, every row.
 fn columns(path: &std::path::Path, names: &[&str]) -> Vec<Vec<f64>> {
@@ -325,7 +325,7 @@ fn leaks_at_the_sub_step_cap_come_with_a_note_that_says_why() {
         "0.1",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+    let text = stdout(&out);
     let leaks: usize = text
         .lines()
         .find_map(|l| l.strip_prefix("leaks "))
@@ -339,7 +339,7 @@ fn leaks_at_the_sub_step_cap_come_with_a_note_that_says_why() {
     );
     // A run that keeps to its plan, or leaks nothing, gets no note.
     let out = flipbox(&["run", "--scene", "tank", "--res", "50", "--steps", "12"]);
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+    let text = stdout(&out);
     assert!(out.status.success() && !text.contains("note:"), "{text}");
 }
 

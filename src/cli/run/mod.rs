@@ -269,39 +269,8 @@ pub fn execute(args: &RunArgs) -> Result<RunSummary, RunError> {
 impl RunSummary {
     /// A few lines for the terminal.
     pub fn report(&self) -> String {
-        if self.history.is_empty() {
-            return "no steps run".to_string();
-        }
-        let leaks: usize = self.history.iter().map(|d| d.leaks).sum();
-        let tunnelled: usize = self.history.iter().map(|d| d.tunnelled).sum();
-        let non_finite: usize = self.history.iter().map(|d| d.non_finite).sum();
-        format!(
-            "{}{}",
-            self.totals(leaks, tunnelled, non_finite),
-            self.cap_note(leaks)
-        )
-    }
-
-    /// Why leaks were counted, where the sub-step cap may explain them: the steps that ran at
-    /// the cap, in which the CFL rule no longer bounds how far water moves.
-    fn cap_note(&self, leaks: usize) -> String {
-        let (cap, max_cfl) = (self.max_substeps, self.max_cfl);
-        let capped = self.history.iter().filter(|d| d.substeps >= cap).count();
-        if leaks == 0 || capped == 0 || cap == 0 {
-            return String::new();
-        }
-        format!(
-            "\nnote: {capped} of {} steps ran at the cap of {cap} sub-steps, where water may be \
-             carried past a wall by more than max_cfl ({max_cfl}) cells, which counts as a leak; \
-             a larger --max-cfl or a shorter --dt lets the plan keep to it",
-            self.history.len()
-        )
-    }
-
-    /// The report's lines, without the note.
-    fn totals(&self, leaks: usize, tunnelled: usize, non_finite: usize) -> String {
         let Some(last) = self.history.last() else {
-            return String::new();
+            return "no steps run".to_string();
         };
         let n = self.history.len() as f32;
         let mean_ms = self.history.iter().map(|d| d.step_ms).sum::<f32>() / n;
@@ -309,11 +278,14 @@ impl RunSummary {
             (a.min(d.volume_ratio), b.max(d.volume_ratio))
         });
         let div = self.history.iter().map(|d| d.div_rms).sum::<f32>() / n;
+        let leaks: usize = self.history.iter().map(|d| d.leaks).sum();
+        let tunnelled: usize = self.history.iter().map(|d| d.tunnelled).sum();
+        let non_finite: usize = self.history.iter().map(|d| d.non_finite).sum();
         format!(
             "{} steps, {:.2} s simulated in {:.2} s wall\n\
              particles {}  mean {:.3} ms/step  volume ratio {:.4}..{:.4}  mean div RMS {:.3e} 1/s\n\
              final: KE {:.3} J/m  RMS speed {:.3e} m/s  max speed {:.3} m/s  front {:.3} m  surface L/R {:.3}/{:.3} m\n\
-             leaks {} (tunnelled {})  non-finite {}\n\
+             leaks {} (tunnelled {})  non-finite {}{}\n\
              mean ms per stage: {}",
             self.history.len(),
             last.t,
@@ -332,7 +304,24 @@ impl RunSummary {
             leaks,
             tunnelled,
             non_finite,
+            self.cap_note(leaks),
             stage_means(&self.history)
+        )
+    }
+
+    /// Why leaks were counted, where the sub-step cap may explain them: the steps that ran at
+    /// the cap, in which the CFL rule no longer bounds how far water moves.
+    fn cap_note(&self, leaks: usize) -> String {
+        let (cap, max_cfl) = (self.max_substeps, self.max_cfl);
+        let capped = self.history.iter().filter(|d| d.substeps >= cap).count();
+        if leaks == 0 || capped == 0 || cap == 0 {
+            return String::new();
+        }
+        format!(
+            "\nnote: {capped} of {} steps ran at the cap of {cap} sub-steps, where water may be \
+             carried past a wall by more than max_cfl ({max_cfl}) cells, which counts as a leak; \
+             a larger --max-cfl or a shorter --dt lets the plan keep to it",
+            self.history.len()
         )
     }
 }
